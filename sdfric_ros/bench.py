@@ -48,34 +48,40 @@ def bench_sim(repeat: int) -> str:
             lambda: simulate_ode(config.disk, control, config.initial, config.duration), 1)
         global_dx = float(np.max(np.abs(run.x - xs)))
         # same trajectory: every interval of the ODE started from the exact sampled state
-        local_dx = 0.0
+        local_dx = local_rel = 0.0
         for j in range(run.n_samples - 1):
             if run.v[j] == 0.0 and abs(run.u[j]) <= config.disk.coulomb_friction:
                 break
             x1, _ = ode_interval(float(run.x[j]), float(run.v[j]), float(run.u[j]), control.sample_period,
                                  config.disk)
-            local_dx = max(local_dx, abs(x1 - float(run.x[j + 1])))
+            dx = abs(x1 - float(run.x[j + 1]))
+            local_dx = max(local_dx, dx)
+            local_rel = max(local_rel, dx / max(1.0, abs(float(run.x[j + 1]))))
         rows.append((point.name, point.sample_period, point.kp, run.n_samples, run.n_reversals,
-                     t_exact, t_ode, t_ode / t_exact, local_dx, global_dx))
+                     float(np.max(np.abs(run.x))), t_exact, t_ode, t_ode / t_exact, local_dx, local_rel,
+                     global_dx))
     lines = [
         f"Machine: {machine_line()}. Each point: {config.duration:g} s from x0 = {config.initial.position:g} rad "
         "(config/paper.yaml); both simulators stop integrating once the disk sticks for ever. "
         f"Exact: best of {repeat}; solve_ivp: DOP853, rtol 1e-12, atol 1e-15, terminal direction-aware "
         "velocity-zero events, one solve per sampling interval and slip phase.",
         "",
-        "| point | tau [s] | kp [N m/rad] | samples | reversals | exact [ms] | solve_ivp [ms] | speed-up | "
-        "max abs dx, same trajectory [rad] | max abs dx, free runs [rad] |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| point | tau [s] | kp [N m/rad] | samples | reversals | max abs x [rad] | exact [ms] | "
+        "solve_ivp [ms] | speed-up | max abs dx, same trajectory [rad] | same, / max(1 rad, abs x) | "
+        "max abs dx, free runs [rad] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for name, tau, kp, n, nrev, te, to, ratio, ldx, gdx in rows:
-        lines.append(f"| {name} | {tau:g} | {kp:g} | {n} | {nrev} | {te * 1e3:.2f} | {to * 1e3:.0f} | "
-                     f"{ratio:.0f}x | {ldx:.1e} | {gdx:.1e} |")
+    for name, tau, kp, n, nrev, xmax, te, to, ratio, ldx, lrel, gdx in rows:
+        lines.append(f"| {name} | {tau:g} | {kp:g} | {n} | {nrev} | {xmax:.3g} | {te * 1e3:.2f} | "
+                     f"{to * 1e3:.0f} | {ratio:.0f}x | {ldx:.1e} | {lrel:.1e} | {gdx:.1e} |")
     lines += [
         "",
         "*Same trajectory*: the ODE solver restarted at every sampling instant from the exact state "
         "(the per-interval error of the two methods). *Free runs*: both integrated on their own from "
         "x0; where the loop is unstable (point B, rho > 1 per sample) the ODE solver's own error is "
-        "amplified by rho^n, so the free-run deviation there measures the instability, not the simulator.",
+        "amplified by rho^n, so the free-run deviation there measures the instability, not the simulator. "
+        "At B the angle grows past 6,000 rad in 5 s; the spacing of doubles there is ~1e-12 rad, so the "
+        "absolute 1e-12 rad target is met relative to max(1 rad, |x|) (the next column), not absolutely.",
     ]
     return "\n".join(lines)
 

@@ -7,6 +7,9 @@ With the torque ``u`` held by the zero-order hold, a slip phase in direction
             x(t) = x0 + w t + (v0 - w) (1 - e^{-beta t}) / beta
     b = 0:  v(t) = v0 + a t,  x(t) = x0 + v0 t + a t^2 / 2,  a = (u - fC s)/m
 
+(evaluated in the cancellation-free form of :mod:`sdfric_ros.exponential`, which
+holds both cases in one expression).
+
 The velocity reaches zero (closed-form time) only where the net force opposes
 the motion.  At zero velocity the disk sticks if ``|u| <= fC`` -- until the
 next sample, where the test is repeated with the new command -- and otherwise
@@ -16,7 +19,8 @@ ODE solver and no smoothed sign function is involved: those cannot stick.
 
 Examples
 --------
->>> from sdfric_ros.parameters import DiskParameters, ControlParameters, InitialState
+>>> from sdfric_ros.exponential import phi1, phi2
+from sdfric_ros.parameters import DiskParameters, ControlParameters, InitialState
 >>> disk = DiskParameters(7.58e-5, 1e-4, 1.05e-2)
 >>> run = simulate(disk, ControlParameters(2e-3, 0.5), InitialState(0.4, 0.0), duration=5.0)
 >>> run.outcome, round(run.t_rest, 3), abs(run.x_rest) <= disk.coulomb_friction / 0.5
@@ -26,11 +30,13 @@ Examples
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
 import numpy as np
 
+from sdfric_ros.exponential import phi1, phi2
 from sdfric_ros.parameters import ControlParameters, DiskParameters, InitialState, check_real
 
 #: Event kinds: the velocity reverses, the disk sticks, the disk starts to slip from rest.
@@ -46,15 +52,21 @@ class Event:
     x: float
 
 
+@lru_cache(maxsize=256)
+def _coefficients(z: float) -> tuple[float, float, float]:
+    """(phi1(z), phi2(z), e^{-z}); cached because a run uses the same full-interval z over and over."""
+    return phi1(z), phi2(z), math.exp(-z)
+
+
 def _slip(x: float, v: float, force: float, dt: float, m: float, b: float) -> tuple[float, float]:
-    """State after ``dt`` of slip under the constant net force ``force = u - fC s`` (closed form)."""
-    if b > 0.0:
-        beta = b / m
-        w = force / b
-        decay = -math.expm1(-beta * dt)  # 1 - e^{-beta dt}, exact at small beta dt
-        return x + w * dt + (v - w) * decay / beta, v - (v - w) * decay
+    """State after ``dt`` of slip under the constant net force ``force = u - fC s`` (closed form).
+
+    ``x + v dt phi1(z) + (force/m) dt^2 phi2(z)`` and ``v e^{-z} + (force/m) dt phi1(z)`` with
+    ``z = b dt / m``: the same expression for b > 0 and its exact limit b = 0, free of cancellation.
+    """
+    e1, e2, decay = _coefficients(b * dt / m)
     a = force / m
-    return x + v * dt + 0.5 * a * dt * dt, v + a * dt
+    return x + (v * e1 + a * dt * e2) * dt, v * decay + a * dt * e1
 
 
 def _time_to_zero_velocity(v: float, force: float, m: float, b: float) -> float:
@@ -167,6 +179,15 @@ class SimulationResult:
         return xs, vs
 
 
+def _filled(n: int, values: list[float]) -> np.ndarray:
+    """An array of length n: the computed values, then the last one repeated (the disk at rest)."""
+    out = np.empty(n)
+    k = len(values)
+    out[:k] = values
+    out[k:] = values[-1]
+    return out
+
+
 def simulate(disk: DiskParameters, control: ControlParameters, initial: InitialState,
              duration: float, *, stop_at_rest: bool = True,
              command: Callable[[float], float] | None = None) -> SimulationResult:
@@ -183,31 +204,33 @@ def simulate(disk: DiskParameters, control: ControlParameters, initial: InitialS
     n = int(math.floor(duration / tau + 1e-9)) + 1
     m, b, fc = disk.inertia, disk.viscous_damping, disk.coulomb_friction
     law = control.command if command is None else command
-    t = np.arange(n, dtype=float) * tau
-    xs = np.empty(n)
-    vs = np.empty(n)
-    us = np.empty(n)
+    xs: list[float] = []
+    vs: list[float] = []
+    us: list[float] = []
     events: list[Event] = []
     x, v = initial.position, initial.velocity
     at_rest = False
-    j = 0
-    while j < n:
+    append_x, append_v, append_u = xs.append, vs.append, us.append
+    for j in range(n):
         u = law(x)
-        xs[j], vs[j], us[j] = x, v, u
+        append_x(x)
+        append_v(v)
+        append_u(u)
         if v == 0.0 and abs(u) <= fc and stop_at_rest and command is None:
-            xs[j:], vs[j:], us[j:] = x, 0.0, u
-            at_rest = True
+            at_rest = True  # stuck with |u| <= fC: nothing changes any more
             break
         if j == n - 1:
             break
+        x0 = x
         x, v, start, offset, kind, x_event = propagate(x, v, u, tau, m, b, fc)
         if start is not None:
-            events.append(Event(j * tau, start, xs[j]))
+            events.append(Event(j * tau, start, x0))
         if kind is not None:
             events.append(Event(j * tau + offset, kind, x_event))
-        j += 1
     if not at_rest:
         at_rest = bool(vs[-1] == 0.0 and abs(us[-1]) <= fc)
+    t = np.arange(n, dtype=float) * tau
+    xs, vs, us = (_filled(n, values) for values in (xs, vs, us))
     return SimulationResult(disk, control, t, xs, vs, us, events, at_rest)
 
 

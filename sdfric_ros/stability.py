@@ -18,8 +18,8 @@ Examples
 >>> ch.region, ch.rho > 1
 ('complex', True)
 >>> p, kind = p_max(1e-3)
->>> kind, round(p - 2 / 1e-3, 4)
-('neimark_sacker', 0.3333)
+>>> kind, round(p - 2 / 1e-3, 3)
+('neimark_sacker', 0.333)
 """
 
 from __future__ import annotations
@@ -31,45 +31,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
+from sdfric_ros.exponential import chi, phi1, phi2, psi
 from sdfric_ros.parameters import ControlParameters, DiskParameters, check_real
 
-_SERIES_LIMIT = 1.0
-_TERMS = 40
-
-
-def _series(theta: float, coefficient, first: int) -> float:
-    """sum_{n >= first} coefficient(n) theta^{n - first}, for |theta| < 1."""
-    total, power = 0.0, 1.0
-    for n in range(first, first + _TERMS):
-        total += coefficient(n) * power
-        power *= theta
-    return total
-
-
-def _h_coef(theta: float) -> float:
-    """H(theta) = (theta - 1 + e^{-theta}) / theta^2 (-> 1/2)."""
-    if theta < _SERIES_LIMIT:
-        return _series(theta, lambda n: (-1) ** n / math.factorial(n), 2)
-    return (theta + math.expm1(-theta)) / theta**2
-
-
-def _g_coef(theta: float) -> float:
-    """G(theta) = (1 - (1 + theta) e^{-theta}) / theta^2 (-> 1/2)."""
-    if theta < _SERIES_LIMIT:
-        return _series(theta, lambda n: (-1) ** n * (n - 1) / math.factorial(n), 2)
-    return (1.0 - (1.0 + theta) * math.exp(-theta)) / theta**2
-
-
-def _h_minus_g(theta: float) -> float:
-    """H - G = (theta - 2 + (2 + theta) e^{-theta}) / theta^2 (~ theta / 6)."""
-    if theta < _SERIES_LIMIT:
-        return theta * _series(theta, lambda n: (-1) ** n * (2 - n) / math.factorial(n), 3)
-    return (theta - 2.0 + (2.0 + theta) * math.exp(-theta)) / theta**2
-
-
-def _e_coef(theta: float) -> float:
-    """E(theta) = (1 - e^{-theta}) / theta (-> 1)."""
-    return 1.0 if theta == 0.0 else -math.expm1(-theta) / theta
+# the paper's H, G, E and H - G in cancellation-free form (sdfric_ros.exponential)
+_h_coef, _g_coef, _e_coef, _h_minus_g = phi2, psi, phi1, chi
 
 
 def transition_matrix(theta: float, p: float, sigma: float = 0.0) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,62 @@
+"""Cancellation-free exponential functions of the closed-form solution and of Eq. 14-16.
+
+With ``z = beta t`` (or ``theta``)::
+
+    phi1(z) = (1 - e^{-z}) / z                    -> 1
+    phi2(z) = (z - 1 + e^{-z}) / z^2              -> 1/2
+    psi(z)  = (1 - (1 + z) e^{-z}) / z^2 = phi1 - phi2         -> 1/2
+    chi(z)  = (z - 2 + (2 + z) e^{-z}) / z^2 = 2 phi2 - phi1   -> z/6
+
+Written plainly they lose every digit as z -> 0 (the paper's Eq. 16 does);
+here the small-z branch sums the Taylor series to full double precision, so
+a slip phase is exact for any b >= 0 (b = 0 is the z = 0 limit) and the
+stability boundary is resolved at theta = 1e-6.
+
+>>> phi2(1e-8), round(chi(1e-8) / 1e-8 * 6, 12)
+(0.4999999983333333, 1.0)
+"""
+
+from __future__ import annotations
+
+import math
+
+_SERIES_BELOW = 1.0
+
+
+def phi1(z: float) -> float:
+    """(1 - e^{-z}) / z, exact to rounding (expm1) and 1 at z = 0."""
+    return 1.0 if z == 0.0 else -math.expm1(-z) / z
+
+
+def _series(z: float, first_term: float, ratio) -> float:
+    """Sum of terms t_0 = first_term, t_{k+1} = t_k * ratio(k) * z until they no longer matter."""
+    total, term, k = first_term, first_term, 0
+    while True:
+        term *= ratio(k) * z
+        k += 1
+        if abs(term) <= 1e-17 * abs(total) or k > 60:
+            return total + term
+        total += term
+
+
+def phi2(z: float) -> float:
+    """(z - 1 + e^{-z}) / z^2 = sum_n (-z)^n / (n + 2)!."""
+    if z < _SERIES_BELOW:
+        return _series(z, 0.5, lambda k: -1.0 / (k + 3))
+    return (z + math.expm1(-z)) / (z * z)
+
+
+def psi(z: float) -> float:
+    """(1 - (1 + z) e^{-z}) / z^2 = sum_n (-1)^n (n + 1) z^n / (n + 2)!."""
+    if z < _SERIES_BELOW:
+        return _series(z, 0.5, lambda k: -(k + 2) / ((k + 1) * (k + 3)))
+    return (1.0 - (1.0 + z) * math.exp(-z)) / (z * z)
+
+
+def chi(z: float) -> float:
+    """(z - 2 + (2 + z) e^{-z}) / z^2 = sum_{n>=1} (-1)^{n+1} n z^n / (n + 2)!  (~ z/6)."""
+    if z < _SERIES_BELOW:
+        if z == 0.0:
+            return 0.0
+        return _series(z, z / 6.0, lambda k: -(k + 2) / ((k + 1) * (k + 4)))
+    return (z - 2.0 + (2.0 + z) * math.exp(-z)) / (z * z)

@@ -1,0 +1,142 @@
+"""The envelope estimator on synthetic trajectories of each class, with noise and uneven sampling."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sdfric_ros.envelope import EnvelopeEstimator, TheoryEnvelope, classify, estimate_envelope
+
+
+def trajectory(amplitudes, half_period=0.05, samples_per_half=40, rng=None, jitter=0.0, noise=0.0,
+               setpoint=0.0):
+    """A piecewise cosine through the given signed half-cycle amplitudes, then standstill."""
+    t_list, x_list = [], []
+    sign = 1.0
+    for k, a in enumerate(amplitudes[:-1]):
+        b = amplitudes[k + 1]
+        start, end = sign * a, -sign * b  # extremum k to extremum k+1
+        n = samples_per_half
+        tk = k * half_period + np.arange(n) * half_period / n
+        if rng is not None and jitter:
+            tk = tk + rng.uniform(-jitter, jitter, n) * half_period / n
+            tk[0] = k * half_period if k == 0 else tk[0]
+        phase = (tk - k * half_period) / half_period * np.pi
+        mid, amp = 0.5 * (start + end), 0.5 * (start - end)
+        x_list.append(mid + amp * np.cos(phase))
+        t_list.append(tk)
+        sign = -sign
+    t_end = (len(amplitudes) - 1) * half_period
+    tail_t = t_end + np.arange(0, 0.2, half_period / samples_per_half)
+    t_list.append(tail_t)
+    x_list.append(np.full(tail_t.size, sign * amplitudes[-1]))
+    t, x = np.concatenate(t_list), np.concatenate(x_list) + setpoint
+    if noise:
+        x = x + rng.normal(0, noise, x.size)
+    return t, x
+
+
+def map_sequence(a0, r, c, n):
+    out = [a0]
+    for _ in range(n - 1):
+        nxt = r * out[-1] - c
+        if nxt <= 0:
+            break
+        out.append(nxt)
+    return out
+
+
+CASES = {  # r, c, A0: q = (1 - r) A0 / c = -0.75, 0, 0.8 * 0.4 / 0.04 = 8, -20
+    "concave": (1.1, 0.04, 0.3),
+    "linear": (1.0, 0.035, 0.4),
+    "convex": (0.8, 0.01, 0.4),
+    "growing": (1.05, 0.001, 0.4),
+}
+
+
+@pytest.mark.parametrize("name", CASES)
+def test_each_class_noise_free(name):
+    r, c, a0 = CASES[name]
+    amps = map_sequence(a0, r, c, 12)
+    t, x = trajectory(amps)
+    est = estimate_envelope(t, x)
+    assert est.envelope == name
+    assert est.r == pytest.approx(r, abs=2e-3) and est.c == pytest.approx(c, abs=2e-4)
+    assert np.allclose(est.amplitudes[: len(amps)], amps, atol=1e-4)
+
+
+@pytest.mark.parametrize("name", CASES)
+def test_each_class_with_noise_and_uneven_sampling(name):
+    rng = np.random.default_rng(7)
+    r, c, a0 = CASES[name]
+    amps = map_sequence(a0, r, c, 12)
+    sigma = 2e-4
+    t, x = trajectory(amps, rng=rng, jitter=0.4, noise=sigma)
+    est = estimate_envelope(t, x, hysteresis=8 * sigma)
+    assert est.envelope == name
+    assert est.r == pytest.approx(r, abs=0.02)
+
+
+def test_setpoint_offset_and_limit_cycle_and_delta():
+    r, c = 1.1, 0.04
+    amps = map_sequence(0.35, r, c, 10)
+    t, x = trajectory(amps, setpoint=2.0)
+    est = estimate_envelope(t, x, setpoint=2.0)
+    assert est.envelope == "concave"
+    assert est.limit_cycle_amplitude == pytest.approx(c / (r - 1), rel=1e-2)
+    assert est.delta == pytest.approx(c / (1 + r), rel=1e-2)
+    assert est.friction(0.5) == pytest.approx(0.5 * c / (1 + r), rel=1e-2)
+
+
+def test_rest_and_too_few_cycles():
+    t = np.arange(0, 1, 1e-3)
+    assert estimate_envelope(t, np.full(t.size, 0.01)).envelope == "rest"
+    tt, x = trajectory([0.4, 0.2])
+    assert estimate_envelope(tt, x).envelope == "too_few_cycles"
+
+
+def test_incremental_equals_batch_and_is_readable_midway():
+    amps = map_sequence(0.4, 1.1, 0.04, 12)
+    t, x = trajectory(amps)
+    est = EnvelopeEstimator()
+    seen = []
+    for ti, xi in zip(t, x):
+        a = est.update(float(ti), float(xi))
+        if a is not None:
+            seen.append(a)
+            est.estimate()  # cheap to read at any time
+    assert est.estimate() == estimate_envelope(t, x)
+    assert len(seen) >= len(amps) - 1
+    # out-of-order and NaN samples are ignored
+    assert est.update(0.0, 1.0) is None and est.update(1e9, float("nan")) is None
+
+
+def test_final_standstill_counts_as_the_last_extremum():
+    amps = [0.4, 0.36, 0.32]
+    t, x = trajectory(amps)
+    est = estimate_envelope(t, x)
+    assert est.amplitudes == pytest.approx(amps, abs=1e-4)
+    assert est.t_rest == pytest.approx(0.1, abs=2e-3) and est.x_rest == pytest.approx(0.32, abs=1e-9)
+
+
+def test_theory_envelope_and_classify_edges():
+    th = TheoryEnvelope(r=1.0, delta=0.02, first_amplitude=0.4)
+    assert th.c == pytest.approx(0.04) and th.envelope == "linear"
+    assert classify(1.0, -1e-9, 0.4)[0] == "growing"
+    assert classify(0.9, 0.0, 0.4)[0] == "convex"
+    assert classify(1.0 + 0.05 * 0.04 / 0.4 * 0.999, 0.04, 0.4)[0] == "linear"
+    assert classify(1.0 + 0.05 * 0.04 / 0.4 * 1.001, 0.04, 0.4)[0] == "concave"
+
+
+def test_estimator_on_exact_simulation_matches_theory(paper):
+    from sdfric_ros.simulator import simulate
+    from sdfric_ros.stability import characteristic_si, half_cycle_ratio
+    for name in "ACDE":
+        control = paper.control(paper.point(name))
+        run = simulate(paper.disk, control, paper.initial, paper.duration)
+        est = estimate_envelope(run.t, run.x)
+        r_theory = half_cycle_ratio(characteristic_si(paper.disk, control))
+        delta = paper.disk.coulomb_friction / control.kp
+        assert est.r == pytest.approx(r_theory, abs=2e-3)
+        assert est.delta == pytest.approx(delta, rel=1e-2)  # friction identified from the data
+        assert est.envelope == TheoryEnvelope(r_theory, delta, 0.4).envelope
