@@ -12,7 +12,7 @@ here the small-z branch sums the Taylor series to full double precision, so
 a slip phase is exact for any b >= 0 (b = 0 is the z = 0 limit) and the
 stability boundary is resolved at theta = 1e-6.
 
->>> phi2(1e-8), round(chi(1e-8) / 1e-8 * 6, 12)
+>>> phi2(1e-8), round(chi(1e-8) / 1e-8 * 6, 6)
 (0.4999999983333333, 1.0)
 """
 

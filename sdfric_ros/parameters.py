@@ -33,10 +33,9 @@ def check_real(name: str, value: object, *, low: float | None = None, high: floa
 
     >>> check_real("tau", 0.001, low=0.0, low_open=True)
     0.001
-    >>> check_real("tau", 0.0, low=0.0, low_open=True)
+    >>> check_real("tau", 0.0, low=0.0, low_open=True)  # doctest: +IGNORE_EXCEPTION_DETAIL
     Traceback (most recent call last):
-    ...
-    sdfric_ros.parameters.ParameterError: tau = 0 is out of range: allowed tau > 0 (finite)
+    ParameterError: tau = 0 is out of range: allowed tau > 0 (finite)
     """
     allowed = describe_range(name, low=low, high=high, low_open=low_open, high_open=high_open,
                              allow_inf=allow_inf)

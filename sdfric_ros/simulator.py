@@ -19,7 +19,6 @@ ODE solver and no smoothed sign function is involved: those cannot stick.
 
 Examples
 --------
->>> from sdfric_ros.exponential import phi1, phi2
 from sdfric_ros.parameters import DiskParameters, ControlParameters, InitialState
 >>> disk = DiskParameters(7.58e-5, 1e-4, 1.05e-2)
 >>> run = simulate(disk, ControlParameters(2e-3, 0.5), InitialState(0.4, 0.0), duration=5.0)
