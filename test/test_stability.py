@@ -171,3 +171,17 @@ def test_undamped_disk_is_always_frictionless_unstable():
         assert ch.rho**2 == pytest.approx(1 + kp * 1e-6 / (2 * 7.58e-5), rel=1e-12)
         assert not st.frictionless_stable(disk, control)
         assert st.x0_critical(disk, control) is not None  # friction can still hold small amplitudes
+
+
+def test_self_consistent_v_changes_the_df_verdicts(tmp_path):
+    # DESIGN.md section 3: with V = x0 omega_d recomputed per point the DF verdict at B and C flips
+    from sdfric_ros.analysis import analyse_point
+    from sdfric_ros.config import default_config_path, load_config
+    text = default_config_path().read_text().replace("velocity_amplitude: 32.4593",
+                                                     "velocity_amplitude: self_consistent")
+    cfg_path = tmp_path / "sc.yaml"
+    cfg_path.write_text(text)
+    cfg = load_config(cfg_path)
+    rows = {p.name: analyse_point(cfg, p) for p in cfg.points.values()}
+    assert rows["B"]["df_stable"] is False and rows["C"]["df_stable"] is True
+    assert rows["A"]["df_stable"] is True  # at A the self-consistent V is Table 1's V
