@@ -1,5 +1,5 @@
 # Two commands do all set-up on a fresh machine (Debian 12, Python 3.11, no ROS):
-#   make demo   run the main job (points table, exact simulation of point A)
+#   make demo   run the main job (points table, exact simulation of point A, the report)
 #   make test   run the whole suite
 # Both create .venv if missing and install requirements.txt into it.
 
@@ -24,6 +24,8 @@ demo: $(STAMP)
 	@mkdir -p $(OUT)
 	$(VENV)/bin/sdfric points
 	$(VENV)/bin/sdfric simulate --point A --csv $(OUT)/point_A.csv
+	$(VENV)/bin/sdfric report --out $(OUT)/report
+	@echo "report: $(abspath $(OUT))/report/report.html (and report.md)"
 
 test: $(STAMP)
 	$(PY) -m pytest -q test

@@ -13,7 +13,7 @@ import math
 import sys
 from typing import Sequence
 
-from sdfric_ros import stability
+from sdfric_ros import chart_cli, stability
 from sdfric_ros.analysis import ANALYTIC_KEYS, analyse_point, analytic, finite_or_none, run_point
 from sdfric_ros.config import Config, ConfigError, Point, load_config
 from sdfric_ros.parameters import ControlParameters, ParameterError, check_real
@@ -153,6 +153,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     run = summary.run
     if args.csv:
         _write_csv(args.csv, run, args.dense)
+    if args.plot:
+        from sdfric_ros.plots import figure_history, save_figure
+        save_figure(figure_history(config, point), args.plot)
     out = summary.as_dict()
     out.update({"n_reversals": run.n_reversals, "n_samples": run.n_samples})
     if args.json:
@@ -163,6 +166,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         print(_table([out], ("outcome", "t_rest", "x_rest", "envelope", "r", "c", "n_reversals", "n_samples")))
         if args.csv:
             print(f"wrote {args.csv}")
+        if args.plot:
+            print(f"wrote {args.plot}")
     return 0
 
 
@@ -194,6 +199,16 @@ def _write_csv(path: str, run, dense: float | None) -> None:
                 w.writerow([repr(c) for c in row])
     except OSError as exc:
         raise ConfigError(f"--csv {path!r} cannot be written: {exc.strerror}") from None
+
+
+def cmd_chart(args: argparse.Namespace) -> int:
+    from sdfric_ros.chart_cli import run_chart
+    return run_chart(args)
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from sdfric_ros.chart_cli import run_report
+    return run_report(args)
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
@@ -234,8 +249,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--csv", metavar="FILE", help="write t,x,v,u at every sampling instant")
     p.add_argument("--dense", type=_real("dense", low=0.0, low_open=True), metavar="DT",
                    help="with --csv: rows at multiples of DT [s] instead")
+    p.add_argument("--plot", metavar="FILE.png|.svg",
+                   help="draw the Fig. 5/6-style history: nonlinear and effective model, stick band, envelope")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_simulate)
+
+    chart_cli.add_chart_parser(sub, _real, cmd_chart)
+    chart_cli.add_report_parser(sub, _real, cmd_report)
 
     p = sub.add_parser("bench", help="benchmarks; write their tables into BENCHMARKS.md")
     p.add_argument("what", choices=("sim",), help="sim: exact simulator vs solve_ivp with events")

@@ -349,6 +349,61 @@ def _edges(centres: np.ndarray) -> np.ndarray:
     return np.concatenate([centres - step / 2, centres[-1:] + step / 2])
 
 
+@dataclass(frozen=True)
+class Agreement:
+    """How a simulated grid agrees with an analytic limit ``kp_limit(tau)`` outside a relative band.
+
+    ``compared`` cells have ``|kp / kp_limit - 1| > band``; of these ``agree``
+    have the simulated outcome the limit predicts (rest below it, growing above),
+    ``undecided`` are still moving; ``disagree = compared - agree - undecided``.
+    """
+
+    limit: str
+    band: float
+    compared: int
+    agree: int
+    undecided: int
+
+    @property
+    def disagree(self) -> int:
+        return self.compared - self.agree - self.undecided
+
+    @property
+    def fraction(self) -> float:
+        return self.agree / self.compared if self.compared else math.nan
+
+    def line(self) -> str:
+        return (f"{self.limit}: {self.agree} of {self.compared} cells agree ({100 * self.fraction:.2f} %), "
+                f"{self.disagree} disagree, {self.undecided} undecided (cells within ±{100 * self.band:g} % "
+                "of the limit excluded)")
+
+
+def agreement(tau: np.ndarray, kp: np.ndarray, outcome: np.ndarray, kp_limit: np.ndarray, *, band: float,
+              name: str, mask: np.ndarray | None = None) -> Agreement:
+    """Compare the grid ``outcome[i_kp, i_tau]`` with ``kp_limit[i_tau]`` (stable below) outside ``band``.
+
+    Columns where the limit is NaN are skipped; ``mask`` (same shape as
+    ``outcome``) restricts the comparison further.
+
+    >>> tau, kp = np.array([1.0, 2.0]), np.array([0.5, 1.0, 1.5])
+    >>> out = np.array([[0, 0], [0, 1], [1, 1]])
+    >>> agreement(tau, kp, out, np.array([1.2, 0.8]), band=0.1, name="x").line()
+    'x: 4 of 4 cells agree (100.00 %), 0 disagree, 0 undecided (cells within ±10 % of the limit excluded)'
+    """
+    ratio = kp[:, None] / kp_limit[None, :]
+    use = np.isfinite(ratio) & (np.abs(ratio - 1.0) > band)
+    if mask is not None:
+        use &= mask
+    predicted = np.where(ratio < 1.0, REST, GROWING)
+    agree = int(np.sum(use & (outcome == predicted)))
+    undecided = int(np.sum(use & (outcome == UNDECIDED)))
+    return Agreement(name, band, int(np.sum(use)), agree, undecided)
+
+
+#: Relative half-width of the band around an analytic limit left out of the simulated-chart comparison.
+AGREEMENT_BAND = 0.05
+
+
 def chart_simulated(config: Config, *, grid: int = 200, duration: float = 3.0, tau_max: float | None = None,
                     kp_max: float | None = None, width: int = 1000, height: int = 700,
                     progress: Callable[[float], None] | None = None) -> Chart:
@@ -388,6 +443,14 @@ def chart_simulated(config: Config, *, grid: int = 200, duration: float = 3.0, t
     chart = Chart(KINDS[3], fig, curves)
     chart.data.update(tau=tau, kp=kp, outcome=outcome, duration=duration, counts=counts)
     chart.notes.append(", ".join(f"{v} {k}" for k, v in counts.items()) + f" of {grid * grid} cells")
+    limits = dimensional_curves(config, tau)
+    for key, label in (("kp_eq24_Nm_per_rad", "Eq. 24"), ("kp_describing_function_Nm_per_rad",
+                                                          "describing function"),
+                       ("kp_frictionless_Nm_per_rad", "frictionless limit")):
+        if np.isfinite(limits[key]).any():
+            a = agreement(tau, kp, outcome, limits[key], band=AGREEMENT_BAND, name=label)
+            chart.data[f"agreement {label}"] = a
+            chart.notes.append(a.line())
     return chart
 
 
