@@ -258,7 +258,8 @@ def build_parser() -> argparse.ArgumentParser:
     chart_cli.add_report_parser(sub, _real, cmd_report)
 
     p = sub.add_parser("bench", help="benchmarks; write their tables into BENCHMARKS.md")
-    p.add_argument("what", choices=("sim",), help="sim: exact simulator vs solve_ivp with events")
+    p.add_argument("what", choices=("sim", "chart"), help="sim: exact simulator vs solve_ivp with events; "
+                   "chart: the 200 x 200 simulated chart, batch vs scalar simulator")
     p.add_argument("--markdown", metavar="FILE", help="replace this benchmark's section in FILE")
     p.add_argument("--repeat", type=int, default=3)
     p.set_defaults(func=cmd_bench)
