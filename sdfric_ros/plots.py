@@ -401,7 +401,7 @@ def agreement(tau: np.ndarray, kp: np.ndarray, outcome: np.ndarray, kp_limit: np
 
 
 #: Relative half-width of the band around an analytic limit left out of the simulated-chart comparison.
-AGREEMENT_BAND = 0.05
+AGREEMENT_BAND = 0.01
 
 
 def chart_simulated(config: Config, *, grid: int = 200, duration: float = 3.0, tau_max: float | None = None,
