@@ -386,9 +386,9 @@ def agreement(tau: np.ndarray, kp: np.ndarray, outcome: np.ndarray, kp_limit: np
     ``outcome``) restricts the comparison further.
 
     >>> tau, kp = np.array([1.0, 2.0]), np.array([0.5, 1.0, 1.5])
-    >>> out = np.array([[0, 0], [0, 1], [1, 1]])
+    >>> out = np.array([[0, 1], [0, 1], [1, 1]])          # rows: kp, columns: tau
     >>> agreement(tau, kp, out, np.array([1.2, 0.8]), band=0.1, name="x").line()
-    'x: 4 of 4 cells agree (100.00 %), 0 disagree, 0 undecided (cells within ±10 % of the limit excluded)'
+    'x: 5 of 6 cells agree (83.33 %), 1 disagree, 0 undecided (cells within ±10 % of the limit excluded)'
     """
     ratio = kp[:, None] / kp_limit[None, :]
     use = np.isfinite(ratio) & (np.abs(ratio - 1.0) > band)
