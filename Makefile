@@ -9,7 +9,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.sdfric-installed
 OUT    ?= out
 
-.PHONY: demo test venv bench clean
+.PHONY: demo test venv bench figures clean
 
 venv: $(STAMP)
 
@@ -32,6 +32,13 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(VENV)/bin/sdfric bench sim --markdown BENCHMARKS.md
+	$(VENV)/bin/sdfric bench chart --markdown BENCHMARKS.md
+
+# the README's figures: the report's PNGs copied to docs/figures
+figures: $(STAMP)
+	$(VENV)/bin/sdfric report --out $(OUT)/report
+	@mkdir -p docs/figures
+	cp $(OUT)/report/*.png docs/figures/
 
 clean:
 	rm -rf $(VENV) build install log $(OUT) *.egg-info
