@@ -390,7 +390,8 @@ def agreement(tau: np.ndarray, kp: np.ndarray, outcome: np.ndarray, kp_limit: np
     >>> agreement(tau, kp, out, np.array([1.2, 0.8]), band=0.1, name="x").line()
     'x: 5 of 6 cells agree (83.33 %), 1 disagree, 0 undecided (cells within ±10 % of the limit excluded)'
     """
-    ratio = kp[:, None] / kp_limit[None, :]
+    with np.errstate(divide="ignore", invalid="ignore"):  # kp_limit = 0 (undamped disk): ratio inf
+        ratio = kp[:, None] / kp_limit[None, :]
     use = np.isfinite(ratio) & (np.abs(ratio - 1.0) > band)
     if mask is not None:
         use &= mask

@@ -193,7 +193,9 @@ def kappa_critical(theta: float, friction_number: float) -> float | None:
         ratio = critical_amplitude_ratio(characteristic(theta, kappa))
         return (kappa / ratio if ratio else 0.0) - friction_number
 
-    grid = np.geomspace(kappa_ns * (1 + 1e-12), high * (1 - 1e-12), 97)
+    # theta = 0 (b = 0, the undamped disk): kappa_ns = 0, rho > 1 for every kappa > 0
+    start = kappa_ns * (1 + 1e-12) if kappa_ns > 0.0 else high * 1e-12
+    grid = np.geomspace(start, high * (1 - 1e-12), 97)
     previous = grid[0]
     f_prev = residual(previous)
     for kappa in grid[1:]:

@@ -247,3 +247,20 @@ def test_cli_on_a_pipe_prints_no_progress(tmp_path: Path) -> None:
     assert proc.returncode == 0, proc.stderr
     assert proc.stderr == ""
     assert "cells" in proc.stdout
+
+
+def test_undamped_disk_b_zero_charts_and_eq24(tmp_path: Path) -> None:
+    cfg = tmp_path / "ros.yaml"
+    cfg.write_text("/**:\n  ros__parameters:\n    inertia: 7.58e-5\n    viscous_damping: 0.0\n"
+                   "    coulomb_friction: 1.05e-2\n    initial_position: 0.3\n    sample_period: 1.0e-3\n"
+                   "    kp: 0.3\n")
+    config = load_config(cfg)
+    kp_cr = stability.kp_critical(config.disk, 1e-3, 0.3)  # theta = 0: the root search starts above kappa = 0
+    assert kp_cr is not None and kp_cr > 0.3
+    assert stability.kp_max(config.disk, 1e-3)[0] == 0.0  # no damping: never stable without friction
+    chart = plots.chart_simulated(config, grid=8, duration=1.0, kp_max=2 * kp_cr)
+    tau, kp, outcome = chart.data["tau"], chart.data["kp"], chart.data["outcome"]
+    a = plots.agreement(tau, kp, outcome, plots.dimensional_curves(config, tau)["kp_eq24_Nm_per_rad"],
+                        band=0.05, name="Eq. 24")
+    assert a.compared > 30 and a.disagree == 0
+    assert main(["chart", "--kind", "dimensional", "--config", str(cfg), "--out", str(tmp_path / "d.png")]) == 0
