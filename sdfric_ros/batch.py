@@ -165,8 +165,7 @@ def propagate_batch(x: np.ndarray, v: np.ndarray, u: np.ndarray, dt: np.ndarray,
     x_event = np.full(x.shape, np.nan)
     idx = np.flatnonzero(crosses)
     if idx.size:
-        sub = (lambda a: a[idx]) if not isinstance(viscous, bool) else None
-        vis = viscous if sub is None else viscous[idx]
+        vis = viscous if isinstance(viscous, bool) else viscous[idx]
         mi, bi, fci, ui, tz = m[idx], b[idx], fc[idx], u[idx], t_zero[idx]
         xz, _ = slip(x[idx], v[idx], force[idx], tz, mi, bi, vis)
         sticks = np.abs(ui) <= fci

@@ -100,9 +100,13 @@ def bench_chart(repeat: int, *, grid: int = 200, duration: float = 3.0, n_scalar
     taus, kps = np.meshgrid(tau, kp)
     x0, v0 = config.initial.position, config.initial.velocity
 
+    from sdfric_ros.progress import Progress
+    bar = Progress("bench chart")  # drawn on a terminal only
+
     def batch(stop: bool):
+        bar.stage("bench chart: batch" + ("" if stop else " (no growth stop)"))
         return simulate_batch(d.inertia, d.viscous_damping, d.coulomb_friction, taus, kps, x0, v0,
-                              duration=duration, stop_growing=stop)
+                              duration=duration, stop_growing=stop, progress=bar)
 
     t_chart, res = best_time(lambda: batch(True), repeat)
     t_full, res_full = best_time(lambda: batch(False), 1)
@@ -111,11 +115,14 @@ def bench_chart(repeat: int, *, grid: int = 200, duration: float = 3.0, n_scalar
     cells = rng.choice(grid * grid, size=min(n_scalar, grid * grid), replace=False)
     t0 = time.perf_counter()
     mismatch = 0
-    for c in cells.tolist():
+    bar.stage("bench chart: scalar loop")
+    for k, c in enumerate(cells.tolist()):
+        bar(k / cells.size)
         i, j = divmod(c, grid)
         run = simulate(d, ControlParameters(float(tau[j]), float(kp[i])), config.initial, duration)
         mismatch += run.at_rest != (res_full.outcome[i, j] == REST)
     t_sub = time.perf_counter() - t0
+    bar.close()
     t_scalar = t_sub * grid * grid / cells.size
     steps = int(np.sum(res_full.n_samples))
     counts = chart.data["counts"]

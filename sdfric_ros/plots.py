@@ -53,7 +53,7 @@ from sdfric_ros.analysis import velocity_amplitude
 from sdfric_ros.batch import GROWING, OUTCOME_NAMES, REST, UNDECIDED, simulate_batch
 from sdfric_ros.config import Config, ConfigError, Point
 from sdfric_ros.envelope import EnvelopeEstimate, estimate_envelope
-from sdfric_ros.parameters import InitialState, ParameterError
+from sdfric_ros.parameters import ParameterError
 from sdfric_ros.simulator import SimulationResult, simulate
 
 KINDS = ("dimensionless-frictionless", "dimensionless-friction", "dimensional", "simulated")

@@ -22,8 +22,10 @@ def _random_cells(rng: np.random.Generator, n: int, *, b_zero_fraction: float = 
     fc[:3] = 0.0  # frictionless cells too
     x0 = rng.uniform(-0.6, 0.6, n)
     v0 = np.where(rng.random(n) < 0.3, rng.uniform(-30, 30, n), 0.0)
+    setpoint = np.where(rng.random(n) < 0.3, rng.uniform(-0.2, 0.2, n), 0.0)
+    max_effort = np.where(rng.random(n) < 0.3, rng.uniform(0.02, 0.3, n), np.inf)  # torque clamp on some
     return dict(inertia=M * rng.uniform(0.5, 2.0, n), viscous_damping=b, coulomb_friction=fc,
-                sample_period=tau, kp=kp, x0=x0, v0=v0)
+                sample_period=tau, kp=kp, x0=x0, v0=v0, setpoint=setpoint, max_effort=max_effort)
 
 
 def test_propagate_batch_equals_scalar_on_random_intervals() -> None:
@@ -59,7 +61,8 @@ def test_batch_trajectories_equal_scalar_simulator_to_1e12(seed: int) -> None:
     outcomes = set()
     for i in range(60):
         disk = DiskParameters(cells["inertia"][i], cells["viscous_damping"][i], cells["coulomb_friction"][i])
-        control = ControlParameters(cells["sample_period"][i], cells["kp"][i])
+        control = ControlParameters(cells["sample_period"][i], cells["kp"][i], cells["setpoint"][i],
+                                    cells["max_effort"][i])
         run = simulate(disk, control, InitialState(cells["x0"][i], cells["v0"][i]), 0.6)
         n = run.n_samples
         assert np.all(np.isnan(res.x[i, n:]))
