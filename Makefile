@@ -1,5 +1,5 @@
 # Two commands do all set-up on a fresh machine (Debian 12, Python 3.11, no ROS):
-#   make demo   run the main job (points table, exact simulation of point A)
+#   make demo   run the main job (points table, exact simulation of point A, the report)
 #   make test   run the whole suite
 # Both create .venv if missing and install requirements.txt into it.
 
@@ -9,7 +9,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.sdfric-installed
 OUT    ?= out
 
-.PHONY: demo test venv bench clean
+.PHONY: demo test venv bench figures clean
 
 venv: $(STAMP)
 
@@ -24,12 +24,21 @@ demo: $(STAMP)
 	@mkdir -p $(OUT)
 	$(VENV)/bin/sdfric points
 	$(VENV)/bin/sdfric simulate --point A --csv $(OUT)/point_A.csv
+	$(VENV)/bin/sdfric report --out $(OUT)/report
+	@echo "report: $(abspath $(OUT))/report/report.html (and report.md)"
 
 test: $(STAMP)
 	$(PY) -m pytest -q test
 
 bench: $(STAMP)
 	$(VENV)/bin/sdfric bench sim --markdown BENCHMARKS.md
+	$(VENV)/bin/sdfric bench chart --markdown BENCHMARKS.md
+
+# the README's figures: the report's PNGs copied to docs/figures
+figures: $(STAMP)
+	$(VENV)/bin/sdfric report --out $(OUT)/report
+	@mkdir -p docs/figures
+	cp $(OUT)/report/*.png docs/figures/
 
 clean:
 	rm -rf $(VENV) build install log $(OUT) *.egg-info
