@@ -39,6 +39,7 @@ from typing import Callable
 import numpy as np
 from numpy.typing import ArrayLike
 
+from sdfric_ros.exponential import phi1_array, phi2_array
 from sdfric_ros.parameters import check_real
 
 #: Outcome codes of :attr:`BatchResult.outcome`.
@@ -89,33 +90,22 @@ def _sign(a: np.ndarray) -> np.ndarray:
     return np.where(a > 0.0, 1.0, -1.0)
 
 
-def slip(x: np.ndarray, v: np.ndarray, force: np.ndarray, dt: np.ndarray, m: np.ndarray, b: np.ndarray,
-         viscous: np.ndarray | bool) -> tuple[np.ndarray, np.ndarray]:
+def slip(x: np.ndarray, v: np.ndarray, force: np.ndarray, dt: np.ndarray, m: np.ndarray, b: np.ndarray
+         ) -> tuple[np.ndarray, np.ndarray]:
     """State after ``dt`` of slip under the constant net force ``force = u - fC s`` (closed form).
 
-    ``viscous`` is the mask ``b > 0`` (or a bool for the whole batch): exponential
-    relaxation there, parabolic motion where ``b = 0``.
+    Exponential relaxation where b > 0, parabolic motion where b = 0 (one expression for both).
 
     >>> x, v = slip(np.array([0.0]), np.array([1.0]), np.array([-1.0]), np.array([0.5]),
-    ...             np.array([1.0]), np.array([0.0]), False)
+    ...             np.array([1.0]), np.array([0.0]))
     >>> float(x[0]), float(v[0])
     (0.375, 0.5)
     """
-    if viscous is True:
-        beta = b / m
-        w = force / b
-        decay = -np.expm1(-beta * dt)
-        return x + w * dt + (v - w) * decay / beta, v - (v - w) * decay
+    # the scalar simulator's cancellation-free form (sdfric_ros.exponential)
+    z = b * dt / m
+    e1 = phi1_array(z)
     a = force / m
-    xp, vp = x + v * dt + 0.5 * a * dt * dt, v + a * dt
-    if viscous is False:
-        return xp, vp
-    with np.errstate(divide="ignore", invalid="ignore"):
-        beta = b / m
-        w = force / b
-        decay = -np.expm1(-beta * dt)
-        xv, vv = x + w * dt + (v - w) * decay / beta, v - (v - w) * decay
-    return np.where(viscous, xv, xp), np.where(viscous, vv, vp)
+    return x + (v * e1 + a * dt * phi2_array(z)) * dt, v * np.exp(-z) + a * dt * e1
 
 
 def time_to_zero_velocity(v: np.ndarray, force: np.ndarray, m: np.ndarray, b: np.ndarray,
@@ -157,7 +147,7 @@ def propagate_batch(x: np.ndarray, v: np.ndarray, u: np.ndarray, dt: np.ndarray,
     force = u - fc * s
     t_zero = time_to_zero_velocity(v, force, m, b, viscous)
     crosses = t_zero < dt
-    x_new, v_new = slip(x, v, force, dt, m, b, viscous)
+    x_new, v_new = slip(x, v, force, dt, m, b)
     x_new = np.where(stuck, x, x_new)
     v_new = np.where(stuck, 0.0, v_new)
     event = np.zeros(x.shape, dtype=np.int8)
@@ -165,12 +155,11 @@ def propagate_batch(x: np.ndarray, v: np.ndarray, u: np.ndarray, dt: np.ndarray,
     x_event = np.full(x.shape, np.nan)
     idx = np.flatnonzero(crosses)
     if idx.size:
-        vis = viscous if isinstance(viscous, bool) else viscous[idx]
         mi, bi, fci, ui, tz = m[idx], b[idx], fc[idx], u[idx], t_zero[idx]
-        xz, _ = slip(x[idx], v[idx], force[idx], tz, mi, bi, vis)
+        xz, _ = slip(x[idx], v[idx], force[idx], tz, mi, bi)
         sticks = np.abs(ui) <= fci
         s2 = _sign(ui)
-        x2, v2 = slip(xz, np.zeros_like(xz), ui - fci * s2, dt[idx] - tz, mi, bi, vis)
+        x2, v2 = slip(xz, np.zeros_like(xz), ui - fci * s2, dt[idx] - tz, mi, bi)
         x_new[idx] = np.where(sticks, xz, x2)
         v_new[idx] = np.where(sticks, 0.0, v2)
         event[idx] = np.where(sticks, 2, 1)

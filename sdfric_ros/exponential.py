@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 _SERIES_BELOW = 1.0
 
 
@@ -60,3 +62,27 @@ def chi(z: float) -> float:
             return 0.0
         return _series(z, z / 6.0, lambda k: -(k + 2) / ((k + 1) * (k + 4)))
     return (z - 2.0 + (2.0 + z) * math.exp(-z)) / (z * z)
+
+
+def phi1_array(z: np.ndarray) -> np.ndarray:
+    """:func:`phi1` elementwise (the batch simulator's form)."""
+    z = np.asarray(z, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = -np.expm1(-z) / z
+    return np.where(z == 0.0, 1.0, out)
+
+
+def phi2_array(z: np.ndarray) -> np.ndarray:
+    """:func:`phi2` elementwise: Taylor terms (Horner) below 1, as many as the largest z needs; direct above."""
+    z = np.asarray(z, dtype=float)
+    small = z[z < _SERIES_BELOW]
+    z_top = float(np.max(small)) if small.size else 0.0
+    terms = 1
+    while terms < 24 and z_top**terms / math.factorial(terms + 2) > 1e-18:
+        terms += 1
+    series = np.zeros_like(z)
+    for n in range(terms, -1, -1):  # sum_n (-z)^n / (n + 2)!
+        series = series * -z + 1.0 / math.factorial(n + 2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        direct = (z + np.expm1(-z)) / (z * z)
+    return np.where(z < _SERIES_BELOW, series, direct)
