@@ -68,7 +68,8 @@ import yaml
 __all__ = [
     "DEFAULT_RECORD_TOPICS", "TOPIC_TYPES", "BagError", "QosProfile", "RELIABLE", "BagWriter",
     "TopicInfo", "BagContents", "JointStateSample", "message_definition", "type_description_hash",
-    "encode_joint_state", "decode_joint_state", "decode_diagnostic_array", "read_bag", "find_mcap",
+    "encode_joint_state", "decode_joint_state", "encode_diagnostic_array", "decode_diagnostic_array",
+    "write_trajectory_bag", "read_bag", "find_mcap",
 ]
 
 #: The topics the monitor records by default, and their types (DESIGN.md section 6).
@@ -658,6 +659,61 @@ def encode_joint_state(msg: JointStateSample) -> bytes:
             _align(buf, 8)
             buf += struct.pack(f"<{len(arr)}d", *arr)
     return bytes(buf)
+
+
+def encode_diagnostic_array(stamp: float, statuses: Sequence[dict]) -> bytes:
+    """CDR (little endian) DiagnosticArray; ``statuses``: ``{level, name, message, hardware_id, values}``."""
+    buf = bytearray(b"\x00\x01\x00\x00")
+    sec = math.floor(stamp)
+    buf += struct.pack("<iI", int(sec), min(999_999_999, int(round((stamp - sec) * 1e9))))
+
+    def string(s: str) -> None:
+        _align(buf, 4)
+        b = s.encode() + b"\0"
+        buf.extend(struct.pack("<I", len(b)) + b)
+
+    string("")
+    _align(buf, 4)
+    buf += struct.pack("<I", len(statuses))
+    for st in statuses:
+        buf += struct.pack("<B", int(st.get("level", 0)))
+        string(str(st.get("name", "")))
+        string(str(st.get("message", "")))
+        string(str(st.get("hardware_id", "")))
+        values = st.get("values", {})
+        _align(buf, 4)
+        buf += struct.pack("<I", len(values))
+        for k, v in values.items():
+            string(str(k))
+            string(str(v))
+    return bytes(buf)
+
+
+def write_trajectory_bag(bag_dir: str | os.PathLike, t: Sequence[float], x: Sequence[float],
+                         v: Sequence[float], u: Sequence[float] | None = None, *, joint: str = "disk_joint",
+                         parameters: dict[str, object] | None = None, compression: str = "zstd",
+                         name: str | None = None, t0_ns: int = 0) -> Path:
+    """Write a sampled trajectory as /joint_states (+ one /diagnostics with ``parameters``); returns the bag.
+
+    What a recording of the plant looks like: header stamps ``t`` [s], receive time
+    ``t0_ns + t``; ``u`` goes into ``effort`` (the applied torque).  For tests, demos, benchmarks.
+    """
+    with BagWriter(bag_dir, compression=compression, name=name) as w:
+        w.add_topic("/joint_states", JOINT_STATE)
+        if parameters:
+            w.add_topic("/diagnostics", DIAGNOSTIC_ARRAY)
+            values = {k: (repr(float(val)) if isinstance(val, (int, float)) else str(val))
+                      for k, val in parameters.items()}
+            w.write("/diagnostics", encode_diagnostic_array(float(t[0]), [
+                {"level": 0, "name": "monitor: envelope", "message": "parameters", "values": values}]), t0_ns)
+        names = (joint,)
+        us = u if u is not None else [0.0] * len(t)
+        for ti, xi, vi, ui in zip(t, x, v, us):
+            cdr = encode_joint_state(JointStateSample(float(ti), names, (float(xi),), (float(vi),), (float(ui),)))
+            w.write("/joint_states", cdr, t0_ns + int(round(float(ti) * 1e9)))
+    if w.error is not None:
+        raise w.error
+    return w.path
 
 
 _U32 = {b"\x01": struct.Struct("<I"), b"\x00": struct.Struct(">I")}

@@ -196,6 +196,11 @@ def _write_csv(path: str, run, dense: float | None) -> None:
         raise ConfigError(f"--csv {path!r} cannot be written: {exc.strerror}") from None
 
 
+def cmd_analyze(args: argparse.Namespace) -> int:
+    from sdfric_ros import analyze
+    return analyze.run(args)
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from sdfric_ros import bench
     return bench.run(args)
@@ -236,6 +241,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --csv: rows at multiples of DT [s] instead")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("analyze", help="envelope verdict of a recorded bag (rosbag2 MCAP), no ROS needed")
+    from sdfric_ros.analyze import add_arguments as add_analyze_arguments
+    add_analyze_arguments(p)
+    p.set_defaults(func=cmd_analyze)
 
     p = sub.add_parser("bench", help="benchmarks; write their tables into BENCHMARKS.md")
     p.add_argument("what", choices=("sim",), help="sim: exact simulator vs solve_ivp with events")
