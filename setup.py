@@ -28,6 +28,7 @@ setup(
     entry_points={
         "console_scripts": [
             "sdfric = sdfric_ros.cli:main",
+            "replay = sdfric_ros.replay:main",
         ],
     },
 )
