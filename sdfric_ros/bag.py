@@ -128,7 +128,7 @@ def _qos_yaml(profiles: Sequence[QosProfile]) -> str:
 # --- message definitions from the installed interface packages --------------------------------------
 
 _PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32",
-               "uint32", "int64", "uint64", "string", "wstring"}
+               "uint32", "int64", "uint64", "string"}
 
 
 def _share_dirs() -> list[Path]:
@@ -161,24 +161,18 @@ def _split_type(msgtype: str) -> tuple[str, str, str]:
     raise BagError(f"message type {msgtype!r} is not of the form pkg/msg/Type")
 
 
+_FIELD_TYPE = re.compile(r"(?:^|\n)\s*([a-zA-Z0-9_/]+)(?:\[[^\]]*\])?\s+")
+
+
 def _dependencies(text: str, package: str) -> set[str]:
+    """Field types of a .msg text that are messages, as rosbag2 finds them: ``pkg/Type`` as written,
+    a bare ``Type`` prefixed with the package (rosbag2_cpp ``parse_msg_dependencies``)."""
     deps = set()
-    for line in text.splitlines():
-        line = line.split("#", 1)[0].strip()
-        if not line:
+    for m in _FIELD_TYPE.finditer(text):
+        ftype = m.group(1)
+        if ftype in _PRIMITIVES:
             continue
-        ftype = line.split()[0]
-        if "=" in line.split(None, 1)[-1] and ftype in _PRIMITIVES:
-            continue  # a constant
-        base = re.sub(r"\[.*\]$", "", ftype)
-        base = re.sub(r"<=\d+$", "", base)
-        if base in _PRIMITIVES:
-            continue
-        if "/" in base:
-            pkg, name = base.split("/")[0], base.split("/")[-1]
-        else:
-            pkg, name = package, base
-        deps.add(f"{pkg}/msg/{name}")
+        deps.add(ftype if "/" in ftype else f"{package}/{ftype}")
     return deps
 
 
@@ -186,13 +180,14 @@ def message_definition(msgtype: str) -> str:
     """The complete ``ros2msg`` definition of ``msgtype`` (e.g. ``sensor_msgs/msg/JointState``).
 
     Read from the installed ``share/<pkg>/msg/*.msg`` files; dependencies are appended
-    depth first in sorted order, each once, after ``====...`` and ``MSG: pkg/msg/Type``.
+    depth first in sorted order, each once, after ``====...`` and ``MSG: pkg/Type``
+    (the name as the field writes it, the way rosbag2 does).
     """
-    pkg, _, name = _split_type(msgtype)
+    _split_type(msgtype)  # validates the name
     seen: set[str] = set()
 
     def text_of(t: str) -> str:
-        p, _, _n = _split_type(t)
+        p = _split_type(t)[0]
         own = _interface_file(t, ".msg").read_text(encoding="utf-8")
         result = own
         for dep in sorted(_dependencies(own, p)):
@@ -201,7 +196,7 @@ def message_definition(msgtype: str) -> str:
                 result += f"\n{DELIMITER}\nMSG: {dep}\n" + text_of(dep)
         return result
 
-    return text_of(f"{pkg}/msg/{name}")
+    return text_of(msgtype)
 
 
 def type_description_hash(msgtype: str) -> str:
