@@ -1,0 +1,221 @@
+"""Bag format round trips: our writer against rosbags and mcap + mcap_ros2; the CDR codecs against rosbags."""
+
+from __future__ import annotations
+
+import errno
+import math
+import random
+import threading
+
+import numpy as np
+import pytest
+import yaml
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
+
+from sdfric_ros.bag import (DIAGNOSTIC_ARRAY, JOINT_STATE, BagError, BagWriter, JointStateSample,
+                            decode_diagnostic_array, decode_joint_state, encode_diagnostic_array,
+                            encode_joint_state, message_definition, read_bag, type_description_hash)
+
+TS = get_typestore(Stores.ROS2_JAZZY)
+FLOAT64_MULTI_ARRAY = "std_msgs/msg/Float64MultiArray"
+
+
+def _float_array(values: list[float]) -> bytes:
+    M = TS.types[FLOAT64_MULTI_ARRAY]
+    L = TS.types["std_msgs/msg/MultiArrayLayout"]
+    return bytes(TS.serialize_cdr(M(layout=L(dim=[], data_offset=0), data=np.array(values)), FLOAT64_MULTI_ARRAY))
+
+
+def _random_joint_state(rng: random.Random) -> JointStateSample:
+    n = rng.randint(0, 4)
+    names = tuple(rng.choice(["disk_joint", "j", "joint_with_a_long_name", ""]) + str(i) for i in range(n))
+    arr = lambda: tuple(rng.uniform(-10, 10) for _ in range(n)) if rng.random() < 0.8 else ()  # noqa: E731
+    return JointStateSample(rng.randint(0, 10**6) + rng.randint(0, 999_999_999) * 1e-9, names, arr(), arr(), arr(),
+                            frame_id=rng.choice(["", "base", "a_frame"]))
+
+
+def test_joint_state_codec_matches_rosbags_both_ways():
+    rng = random.Random(1)
+    for _ in range(300):
+        msg = _random_joint_state(rng)
+        cdr = encode_joint_state(msg)
+        ref = TS.deserialize_cdr(cdr, JOINT_STATE)
+        assert bytes(TS.serialize_cdr(ref, JOINT_STATE)) == cdr
+        for data in (cdr, bytes(TS.serialize_cdr(ref, JOINT_STATE, little_endian=False))):
+            dec = decode_joint_state(data)
+            assert dec.name == tuple(ref.name)
+            assert dec.frame_id == ref.header.frame_id
+            assert dec.position == tuple(ref.position.tolist())
+            assert dec.velocity == tuple(ref.velocity.tolist())
+            assert dec.effort == tuple(ref.effort.tolist())
+            assert dec.stamp == ref.header.stamp.sec + ref.header.stamp.nanosec * 1e-9
+
+
+def test_diagnostic_array_codec_matches_rosbags():
+    statuses = [{"level": 0, "name": "monitor: envelope", "message": "concave", "hardware_id": "disk",
+                 "values": {"kp": "0.5", "sample_period": "0.002", "envelope": "concave"}},
+                {"level": 2, "name": "x", "message": "", "hardware_id": "", "values": {}}]
+    cdr = encode_diagnostic_array(12.25, statuses)
+    ref = TS.deserialize_cdr(cdr, DIAGNOSTIC_ARRAY)
+    assert bytes(TS.serialize_cdr(ref, DIAGNOSTIC_ARRAY)) == cdr
+    assert [s.name for s in ref.status] == ["monitor: envelope", "x"]
+    assert {kv.key: kv.value for kv in ref.status[0].values}["kp"] == "0.5"
+    assert decode_diagnostic_array(bytes(TS.serialize_cdr(ref, DIAGNOSTIC_ARRAY, little_endian=False))) == statuses
+
+
+def test_decoder_rejects_garbage():
+    with pytest.raises(ValueError):
+        decode_joint_state(b"\x07\x07\x00\x00abc")
+    with pytest.raises(ValueError):
+        decode_joint_state(encode_joint_state(JointStateSample(1.0, ("a",), (1.0,), (), ()))[:-5])
+
+
+def test_message_definitions_are_rosbag2_concatenations_of_installed_msg_files():
+    text = message_definition(JOINT_STATE)
+    parts = text.split("\n" + "=" * 80 + "\n")
+    assert [p.splitlines()[0] for p in parts[1:]] == ["MSG: std_msgs/Header", "MSG: builtin_interfaces/Time"]
+    assert "float64[] position" in parts[0] and "std_msgs/Header header" in parts[0]
+    diag = message_definition(DIAGNOSTIC_ARRAY)
+    assert [ln for ln in diag.splitlines() if ln.startswith("MSG: ")] == [
+        "MSG: diagnostic_msgs/DiagnosticStatus", "MSG: diagnostic_msgs/KeyValue", "MSG: std_msgs/Header",
+        "MSG: builtin_interfaces/Time"]
+    assert type_description_hash(JOINT_STATE) == TS.hash_rihs01(JOINT_STATE)
+    with pytest.raises(BagError, match="not installed"):
+        message_definition("no_such_msgs/msg/Nothing")
+
+
+def _write_sample_bag(tmp_path, compression: str, n: int = 5000):
+    js = [encode_joint_state(JointStateSample(k * 0.002, ("disk_joint",), (math.cos(k * 0.01),), (float(k),), (0.5,)))
+          for k in range(n)]
+    cmds = [_float_array([0.01 * k]) for k in range(n // 2)]
+    diag = [encode_diagnostic_array(k * 1.0, [{"name": "m", "values": {"kp": "0.5"}}]) for k in range(3)]
+    with BagWriter(tmp_path, compression=compression, chunk_size=64 * 1024) as w:
+        w.add_topic("/joint_states", JOINT_STATE)
+        w.add_topic("/effort_controller/commands", FLOAT64_MULTI_ARRAY)
+        w.add_topic("/diagnostics", DIAGNOSTIC_ARRAY)
+        for k, d in enumerate(js):
+            w.write("/joint_states", d, 10**9 + k * 2_000_000, 10**9 + k * 2_000_000 - 5)
+            if k % 2 == 0:
+                w.write("/effort_controller/commands", cmds[k // 2], 10**9 + k * 2_000_000 + 1000)
+            if k % 2000 == 0:
+                w.write("/diagnostics", diag[k // 2000], 10**9 + k * 2_000_000 + 2000)
+    assert w.error is None
+    expected = {"/joint_states": js, "/effort_controller/commands": cmds, "/diagnostics": diag}
+    return w, expected
+
+
+@pytest.mark.parametrize("compression", ["zstd", "none"])
+def test_our_bag_reads_with_rosbags_message_for_message(tmp_path, compression):
+    w, expected = _write_sample_bag(tmp_path, compression)
+    got: dict[str, list[bytes]] = {t: [] for t in expected}
+    with AnyReader([w.path], default_typestore=TS) as reader:
+        assert {c.topic: c.msgtype for c in reader.connections} == {
+            "/joint_states": JOINT_STATE, "/effort_controller/commands": FLOAT64_MULTI_ARRAY,
+            "/diagnostics": DIAGNOSTIC_ARRAY}
+        assert {c.topic: c.msgcount for c in reader.connections} == {t: len(v) for t, v in expected.items()}
+        for conn, _t, raw in reader.messages():
+            got[conn.topic].append(bytes(raw))
+            if conn.topic == "/joint_states" and len(got[conn.topic]) == 7:
+                msg = reader.deserialize(raw, conn.msgtype)
+                assert msg.name == ["disk_joint"] and msg.velocity[0] == 6.0
+        qos = reader.connections[0].ext.offered_qos_profiles
+        assert qos and qos[0].reliability.name.lower() == "reliable"
+    assert got == expected
+
+
+@pytest.mark.parametrize("compression", ["zstd", "none"])
+def test_our_bag_reads_with_mcap_ros2_and_metadata_counts_match(tmp_path, compression):
+    w, expected = _write_sample_bag(tmp_path, compression)
+    with open(w.mcap_path, "rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        header = reader.get_header()
+        assert header.profile == "ros2"
+        summary = reader.get_summary()
+        assert {s.encoding for s in summary.schemas.values()} == {"ros2msg"}
+        assert {c.message_encoding for c in summary.channels.values()} == {"cdr"}
+        for c in summary.channels.values():
+            qos = yaml.safe_load(c.metadata["offered_qos_profiles"])
+            assert qos[0]["reliability"] == "reliable" and qos[0]["history"] == "keep_last"
+        positions, raws = [], {t: [] for t in expected}
+        for schema, channel, message, decoded in reader.iter_decoded_messages(log_time_order=False):
+            raws[channel.topic].append(message.data)
+            if channel.topic == "/joint_states":
+                positions.append(decoded.position[0])
+                assert message.publish_time == message.log_time - 5
+        assert raws == expected
+        assert positions == [decode_joint_state(d).position[0] for d in expected["/joint_states"]]
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+        assert yaml.safe_load(meta["rosbag2"]["serialized_metadata"])["message_count"] == \
+            sum(len(v) for v in expected.values())
+    info = yaml.safe_load((w.path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["version"] == 9 and info["storage_identifier"] == "mcap"
+    assert info["relative_file_paths"] == [w.mcap_path.name] and w.mcap_path.name == f"{w.path.name}_0.mcap"
+    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]}
+    assert counts == {t: len(v) for t, v in expected.items()}
+    assert info["message_count"] == sum(counts.values()) == info["files"][0]["message_count"]
+    assert info["starting_time"]["nanoseconds_since_epoch"] == 10**9
+    last = 10**9 + (len(expected["/joint_states"]) - 1) * 2_000_000
+    assert info["starting_time"]["nanoseconds_since_epoch"] + info["duration"]["nanoseconds"] == last
+    qos = info["topics_with_message_count"][0]["topic_metadata"]["offered_qos_profiles"]
+    assert isinstance(qos, list) and qos[0]["durability"] == "volatile"
+    # our own reader agrees
+    bag = read_bag(w.path)
+    assert not bag.truncated
+    assert {t: [d for _, d in v] for t, v in bag.messages.items()} == expected
+
+
+def test_each_run_gets_a_new_bag_directory(tmp_path):
+    paths = []
+    for _ in range(3):
+        with BagWriter(tmp_path, name="run") as w:
+            w.add_topic("/joint_states", JOINT_STATE)
+        paths.append(w.path)
+    assert [p.name for p in paths] == ["run", "run_1", "run_2"]
+    with BagWriter(tmp_path / "nested" / "dir") as w:  # parents are created; default name is timestamped
+        pass
+    assert w.path.name.startswith("rosbag2_") and (w.path / "metadata.yaml").is_file()
+
+
+def test_unwritable_bag_dir_is_a_clear_error(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    with pytest.raises(BagError, match="cannot be written"):
+        BagWriter(blocker)
+    with pytest.raises(BagError, match="compression"):
+        BagWriter(tmp_path, compression="lz5")
+
+
+def test_disk_full_is_reported_not_raised(tmp_path):
+    errors: list[BagError] = []
+    done = threading.Event()
+
+    def on_error(e: BagError) -> None:
+        errors.append(e)
+        done.set()
+
+    w = BagWriter(tmp_path, compression="none", chunk_size=4096, on_error=on_error)
+    w.add_topic("/joint_states", JOINT_STATE)
+    real_write = w._fh.write
+
+    def full(data):  # the disk fills up after the first chunk
+        if w._file.n_messages > 0:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real_write(data)
+    w._fh.write = full
+    cdr = encode_joint_state(JointStateSample(0.0, ("disk_joint",), (0.1,), (0.0,), (0.0,)))
+    for k in range(2000):
+        w.write("/joint_states", cdr, k)  # never raises
+    assert done.wait(30)
+    assert not w.write("/joint_states", cdr, 10**6)
+    w.close()
+    assert len(errors) == 1 and "No space left on device" in str(errors[0]) and w.error is errors[0]
+    assert w.dropped >= 1
+
+
+def test_write_to_unknown_topic_is_rejected(tmp_path):
+    with BagWriter(tmp_path) as w:
+        with pytest.raises(BagError, match="add_topic"):
+            w.write("/nope", b"\x00\x01\x00\x00", 0)
