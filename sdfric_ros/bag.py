@@ -687,13 +687,13 @@ def encode_diagnostic_array(stamp: float, statuses: Sequence[dict]) -> bytes:
 def write_trajectory_bag(bag_dir: str | os.PathLike, t: Sequence[float], x: Sequence[float],
                          v: Sequence[float], u: Sequence[float] | None = None, *, joint: str = "disk_joint",
                          parameters: dict[str, object] | None = None, compression: str = "zstd",
-                         name: str | None = None, t0_ns: int = 0) -> Path:
+                         name: str | None = None, t0_ns: int = 0, chunk_size: int = 1024 * 1024) -> Path:
     """Write a sampled trajectory as /joint_states (+ one /diagnostics with ``parameters``); returns the bag.
 
     What a recording of the plant looks like: header stamps ``t`` [s], receive time
     ``t0_ns + t``; ``u`` goes into ``effort`` (the applied torque).  For tests, demos, benchmarks.
     """
-    with BagWriter(bag_dir, compression=compression, name=name) as w:
+    with BagWriter(bag_dir, compression=compression, name=name, chunk_size=chunk_size) as w:
         w.add_topic("/joint_states", JOINT_STATE)
         if parameters:
             w.add_topic("/diagnostics", DIAGNOSTIC_ARRAY)
