@@ -433,6 +433,8 @@ class BagWriter:
         if not (isinstance(flush_period, (int, float)) and math.isfinite(flush_period) and flush_period > 0):
             raise BagError(f"flush_period = {flush_period!r} must be a positive number of seconds")
         parent = Path(bag_dir)
+        if parent.exists() and not parent.is_dir():
+            raise BagError(f"bag_dir {str(parent)!r} cannot be written: it is a file, not a directory")
         try:
             parent.mkdir(parents=True, exist_ok=True)
             self.path: Path = _new_bag_dir(parent, name)
@@ -940,19 +942,23 @@ def read_bag(path: str | os.PathLike, topics: Iterable[str] | None = None,
                 channel(buf[o + 9:o + 9 + n])
             elif op == _OP_HEADER and top:
                 out.profile = _str(buf[o + 9:o + 9 + n], 0)[0]
-            elif op in (_OP_DATA_END, _OP_FOOTER) and top:
+            elif op == _OP_DATA_END and top:
+                data_end[0] = True  # the summary that follows repeats schemas and channels
+            elif op == _OP_FOOTER and top:
                 return
             o += 9 + n
-        if top:
+        if top and not data_end[0]:
             raise EOFError("the file ends without its summary (no DataEnd/Footer record)")
 
+    data_end = [False]
     try:
         records(view, True)
     except EOFError as exc:
-        out.truncated, out.truncation = True, str(exc)
+        if not data_end[0]:  # a cut summary loses no message
+            out.truncated, out.truncation = True, str(exc)
     except (struct.error, ValueError, UnicodeDecodeError) as exc:
-        # a damaged record: keep what was complete before it
-        out.truncated, out.truncation = True, f"damaged record: {exc}"
+        if not data_end[0]:
+            out.truncated, out.truncation = True, f"damaged record: {exc}"
     except Exception as exc:  # noqa: BLE001 -- e.g. zstd errors on a cut chunk
         out.truncated, out.truncation = True, f"damaged chunk: {type(exc).__name__}: {exc}"
     if out.profile not in ("ros2", ""):
