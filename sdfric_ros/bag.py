@@ -68,7 +68,7 @@ import yaml
 __all__ = [
     "DEFAULT_RECORD_TOPICS", "TOPIC_TYPES", "BagError", "QosProfile", "RELIABLE", "BagWriter",
     "TopicInfo", "BagContents", "JointStateSample", "message_definition", "type_description_hash",
-    "encode_joint_state", "decode_joint_state", "encode_diagnostic_array", "decode_diagnostic_array",
+    "encode_joint_state", "joint_state_encoder", "decode_joint_state", "encode_diagnostic_array", "decode_diagnostic_array",
     "write_trajectory_bag", "read_bag", "find_mcap",
 ]
 
@@ -658,6 +658,35 @@ def encode_joint_state(msg: JointStateSample) -> bytes:
     return bytes(buf)
 
 
+def joint_state_encoder(names: Sequence[str], frame_id: str = "") -> Callable[..., bytes]:
+    """A fast encoder for JointStates of a fixed joint list: ``f(stamp, position, velocity, effort) -> CDR``.
+
+    Each argument after the stamp is a sequence of ``len(names)`` floats; the bytes equal
+    :func:`encode_joint_state`'s.  About ten times faster (a template plus ``pack_into``).
+    """
+    n = len(names)
+    sentinels = [(1.0 + k) * 1e300 for k in range(3 * n)]
+    template = encode_joint_state(JointStateSample(0.0, tuple(names), tuple(sentinels[:n]),
+                                                   tuple(sentinels[n:2 * n]), tuple(sentinels[2 * n:]), frame_id))
+    offsets = [template.index(struct.pack("<d", sentinels[k * n])) for k in range(3)] if n else []
+    block = struct.Struct(f"<{n}d")
+    stamp = struct.Struct("<iI")
+
+    def encode(t: float, position: Sequence[float], velocity: Sequence[float], effort: Sequence[float]) -> bytes:
+        buf = bytearray(template)
+        sec = math.floor(t)
+        nsec = int(round((t - sec) * 1e9))
+        if nsec >= 1_000_000_000:
+            sec, nsec = sec + 1, nsec - 1_000_000_000
+        stamp.pack_into(buf, 4, int(sec), nsec)
+        if n:
+            block.pack_into(buf, offsets[0], *position)
+            block.pack_into(buf, offsets[1], *velocity)
+            block.pack_into(buf, offsets[2], *effort)
+        return bytes(buf)
+    return encode
+
+
 def encode_diagnostic_array(stamp: float, statuses: Sequence[dict]) -> bytes:
     """CDR (little endian) DiagnosticArray; ``statuses``: ``{level, name, message, hardware_id, values}``."""
     buf = bytearray(b"\x00\x01\x00\x00")
@@ -703,11 +732,11 @@ def write_trajectory_bag(bag_dir: str | os.PathLike, t: Sequence[float], x: Sequ
                       for k, val in parameters.items()}
             w.write("/diagnostics", encode_diagnostic_array(float(t[0]), [
                 {"level": 0, "name": "monitor: envelope", "message": "parameters", "values": values}]), t0_ns)
-        names = (joint,)
+        encode = joint_state_encoder((joint,))
         us = u if u is not None else [0.0] * len(t)
         for ti, xi, vi, ui in zip(t, x, v, us):
-            cdr = encode_joint_state(JointStateSample(float(ti), names, (float(xi),), (float(vi),), (float(ui),)))
-            w.write("/joint_states", cdr, t0_ns + int(round(float(ti) * 1e9)))
+            ti = float(ti)
+            w.write("/joint_states", encode(ti, (float(xi),), (float(vi),), (float(ui),)), t0_ns + int(round(ti * 1e9)))
     if w.error is not None:
         raise w.error
     return w.path

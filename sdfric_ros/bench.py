@@ -7,6 +7,7 @@ things timed in the same run (best of ``--repeat``), never an absolute target.
 from __future__ import annotations
 
 import argparse
+import math
 import platform
 import re
 import sys
@@ -80,6 +81,82 @@ def bench_sim(repeat: int) -> str:
     return "\n".join(lines)
 
 
+def bench_bag(repeat: int, n: int = 1_000_000) -> str:
+    """Record and analyze throughput on a 1,000,000-message JointState bag, beside rosbags on the same bag."""
+    import tempfile
+
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    from sdfric_ros.analyze import analyze_bag
+    from sdfric_ros.bag import JOINT_STATE, BagWriter, joint_state_encoder
+
+    # a 1 kHz joint-state stream of a disk ringing down with a constant decrement (Coulomb-like), 1000 s
+    t = np.arange(n) * 1e-3
+    x = np.maximum(0.4 - 5e-4 * np.floor(t / 0.05), 0.0) * np.cos(2 * np.pi * t / 0.1)
+    encode = joint_state_encoder(("disk_joint",))
+    messages = [encode(ti, (xi,), (0.0,), (0.0,)) for ti, xi in zip(t.tolist(), x.tolist())]
+    stamps = [k * 1_000_000 for k in range(n)]
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="sdfric-bench-bag-") as tmp:
+        bags = {}
+        for compression in ("zstd", "none"):
+            best_total = best_enqueue = math.inf
+            for _ in range(max(1, repeat)):
+                t0 = time.perf_counter()
+                w = BagWriter(tmp, compression=compression)
+                w.add_topic("/joint_states", JOINT_STATE)
+                write = w.write
+                for stamp, data in zip(stamps, messages):
+                    write("/joint_states", data, stamp)
+                t1 = time.perf_counter()
+                w.close()
+                t2 = time.perf_counter()
+                if w.error is not None:
+                    raise w.error
+                best_enqueue, best_total = min(best_enqueue, t1 - t0), min(best_total, t2 - t0)
+                bags[compression] = w.path
+            size = w.mcap_path.stat().st_size
+            rows.append((f"record, {compression}: BagWriter.write ... close (summary, metadata.yaml on disk)",
+                         n / best_total, f"{size / 1e6:.1f} MB; the caller's write() alone: "
+                                         f"{n / best_enqueue:,.0f} msg/s"))
+        path = bags["zstd"]
+        t_an, result = best_time(lambda: analyze_bag(path), repeat)
+        assert result.n_messages == n
+        rows.append(("sdfric analyze (read + CDR decode + envelope estimate + sampling stats), zstd bag",
+                     n / t_an, f"verdict {result.estimate.envelope}, {len(result.estimate.amplitudes)} half-cycles"))
+        typestore = get_typestore(Stores.ROS2_JAZZY)
+
+        def rosbags_read() -> int:
+            with AnyReader([path], default_typestore=typestore) as reader:
+                return sum(1 for _ in reader.messages())
+
+        def rosbags_deserialize() -> float:
+            last = 0.0
+            with AnyReader([path], default_typestore=typestore) as reader:
+                for conn, _, raw in reader.messages():
+                    last = reader.deserialize(raw, conn.msgtype).position[0]
+            return last
+
+        t_read, count = best_time(rosbags_read, repeat)
+        assert count == n
+        t_des, _ = best_time(rosbags_deserialize, repeat)
+        rows.append(("rosbags AnyReader: read only (raw bytes)", n / t_read, "same bag"))
+        rows.append(("rosbags AnyReader: read + deserialize every message", n / t_des, "same bag; no estimation"))
+    lines = [
+        f"Machine: {machine_line()}. {n:,} sensor_msgs/JointState messages (one joint, 1 kHz stamps, "
+        f"{len(messages[0])} bytes CDR each); best of {max(1, repeat)} per row, all in one run. Targets (issue 4): record "
+        ">= 50,000 msg/s; analyze at least as fast as rosbags deserialization alone.",
+        "",
+        "| what | messages/s | notes |",
+        "|---|---|---|",
+    ]
+    lines += [f"| {what} | {rate:,.0f} | {note} |" for what, rate, note in rows]
+    lines += ["", f"analyze / rosbags read+deserialize: {t_des / t_an:.1f}x; "
+                  f"analyze / rosbags read only: {t_read / t_an:.2f}x."]
+    return "\n".join(lines)
+
+
 def replace_section(path: Path, name: str, body: str, title: str) -> None:
     """Replace (or append) the ``<!-- bench:name -->`` section of a Markdown file."""
     start, end = f"<!-- bench:{name} -->", f"<!-- /bench:{name} -->"
@@ -92,7 +169,8 @@ def replace_section(path: Path, name: str, body: str, title: str) -> None:
     path.write_text(text)
 
 
-BENCHMARKS = {"sim": (bench_sim, "Exact simulator vs solve_ivp with events (`sdfric bench sim`)")}
+BENCHMARKS = {"sim": (bench_sim, "Exact simulator vs solve_ivp with events (`sdfric bench sim`)"),
+              "bag": (bench_bag, "Bag record and analyze throughput vs rosbags (`sdfric bench bag`)")}
 
 
 def run(args: argparse.Namespace) -> int:

@@ -248,7 +248,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_analyze)
 
     p = sub.add_parser("bench", help="benchmarks; write their tables into BENCHMARKS.md")
-    p.add_argument("what", choices=("sim",), help="sim: exact simulator vs solve_ivp with events")
+    p.add_argument("what", choices=("sim", "bag"), help="sim: exact simulator vs solve_ivp with events; "
+                                                         "bag: bag record/analyze throughput vs rosbags")
     p.add_argument("--markdown", metavar="FILE", help="replace this benchmark's section in FILE")
     p.add_argument("--repeat", type=int, default=3)
     p.set_defaults(func=cmd_bench)

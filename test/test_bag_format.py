@@ -17,7 +17,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from sdfric_ros.bag import (DIAGNOSTIC_ARRAY, JOINT_STATE, BagError, BagWriter, JointStateSample,
                             decode_diagnostic_array, decode_joint_state, encode_diagnostic_array,
-                            encode_joint_state, message_definition, read_bag, type_description_hash)
+                            encode_joint_state, joint_state_encoder, message_definition, read_bag, type_description_hash)
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 FLOAT64_MULTI_ARRAY = "std_msgs/msg/Float64MultiArray"
@@ -52,6 +52,16 @@ def test_joint_state_codec_matches_rosbags_both_ways():
             assert dec.velocity == tuple(ref.velocity.tolist())
             assert dec.effort == tuple(ref.effort.tolist())
             assert dec.stamp == ref.header.stamp.sec + ref.header.stamp.nanosec * 1e-9
+
+
+def test_fast_joint_state_encoder_is_byte_identical():
+    rng = random.Random(2)
+    for names in [(), ("disk_joint",), ("a", "bb", "ccc")]:
+        enc = joint_state_encoder(names, frame_id="f")
+        for _ in range(50):
+            vals = [tuple(rng.uniform(-5, 5) for _ in names) for _ in range(3)]
+            t = rng.uniform(0, 1e5)
+            assert enc(t, *vals) == encode_joint_state(JointStateSample(t, names, *vals, frame_id="f"))
 
 
 def test_diagnostic_array_codec_matches_rosbags():
