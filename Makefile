@@ -30,6 +30,7 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(VENV)/bin/sdfric bench sim --markdown BENCHMARKS.md
+	$(VENV)/bin/sdfric bench bag --repeat 2 --markdown BENCHMARKS.md
 
 clean:
 	rm -rf $(VENV) build install log $(OUT) *.egg-info
