@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import struct
 import sys
 from dataclasses import dataclass, field
@@ -146,11 +147,24 @@ def sampling_statistics(t: np.ndarray) -> dict:
     return out
 
 
+_NUMBER = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)")
+
+
+def _number(text: str) -> float | None:
+    """A finite float from a diagnostic value: ``0.5``, ``5e-4``, ``0.5 N m/rad`` (leading number); else None."""
+    m = _NUMBER.match(text)
+    if m is None:
+        return None
+    f = float(m.group(1))
+    return f if math.isfinite(f) else None
+
+
 def diagnostics_parameters(bag: BagContents) -> dict[str, object]:
     """Loop parameters from the recorded DiagnosticArray messages (the latest value of each key wins).
 
     Tolerant: statuses of any name, keys matched on their last ``.``/``/`` component,
-    values that do not parse as numbers are ignored (``joint_name`` is kept as text).
+    a value's leading number is used (units after it are fine), values without one are
+    ignored (``joint_name`` is kept as text).
     """
     found: dict[str, object] = {}
     for topic, info in bag.topics.items():
@@ -167,11 +181,8 @@ def diagnostics_parameters(bag: BagContents) -> dict[str, object]:
                     if k == "joint_name" and value:
                         found[k] = value
                     elif k in PARAMETER_KEYS:
-                        try:
-                            f = float(value)
-                        except ValueError:
-                            continue
-                        if math.isfinite(f):
+                        f = _number(value)
+                        if f is not None:
                             found[k] = f
     return found
 

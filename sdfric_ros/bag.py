@@ -560,10 +560,12 @@ class BagWriter:
                 by_id[cid].count = k
 
     def _flush_to_disk(self, by_id: dict[int, _Channel]) -> None:
+        before = self._file.n_messages
         self._file.finish_chunk()
         self._fh.flush()
-        self._sync_counts(by_id)
-        self._write_metadata(self._metadata_info())
+        if self._file.n_messages != before or not (self.path / "metadata.yaml").exists():
+            self._sync_counts(by_id)
+            self._write_metadata(self._metadata_info())
 
     def _fail(self, exc: BaseException) -> None:
         reason = getattr(exc, "strerror", None) or str(exc) or type(exc).__name__

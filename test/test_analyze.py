@@ -79,6 +79,21 @@ def test_theory_from_the_recorded_diagnostics_agrees(bag_a, point_a, capsys):
     assert d["fc"] == pytest.approx(cfg.disk.coulomb_friction, rel=0.02)
 
 
+def test_diagnostics_are_read_tolerantly(tmp_path):
+    from sdfric_ros.analyze import diagnostics_parameters
+    from sdfric_ros.bag import DIAGNOSTIC_ARRAY, encode_diagnostic_array, read_bag
+    with BagWriter(tmp_path, name="diag") as w:
+        w.add_topic("/diagnostics", DIAGNOSTIC_ARRAY)
+        w.write("/diagnostics", encode_diagnostic_array(0.0, [
+            {"name": "controller", "values": {"kp": "0.3 N m/rad", "theory.sample_period": "1.5e-3",
+                                              "envelope": "concave", "coulomb_friction": "n/a"}},
+            {"name": "monitor", "values": {"monitor/inertia": "7.58e-5", "joint_name": "disk_joint"}}]), 1)
+        w.write("/diagnostics", encode_diagnostic_array(1.0, [{"name": "c", "values": {"kp": "0.5"}}]), 2)
+        w.write("/diagnostics", b"\x00\x01\x00\x00garbage", 3)  # a malformed message is skipped
+    p = diagnostics_parameters(read_bag(w.path))
+    assert p == {"kp": 0.5, "sample_period": 1.5e-3, "inertia": 7.58e-5, "joint_name": "disk_joint"}
+
+
 def test_theory_from_config(tmp_path, point_a, capsys):
     cfg, pt, run, _ = point_a
     bare = write_trajectory_bag(tmp_path, run.t, run.x, run.v, run.u, name="no_diagnostics")

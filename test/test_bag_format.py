@@ -229,3 +229,10 @@ def test_write_to_unknown_topic_is_rejected(tmp_path):
     with BagWriter(tmp_path) as w:
         with pytest.raises(BagError, match="add_topic"):
             w.write("/nope", b"\x00\x01\x00\x00", 0)
+
+
+def test_module_example_runs():
+    import doctest
+
+    import sdfric_ros.bag
+    assert doctest.testmod(sdfric_ros.bag).failed == 0
