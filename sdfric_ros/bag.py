@@ -15,7 +15,8 @@ Format written (what ``ros2 bag record -s mcap`` writes in Jazzy):
   concatenated ``.msg`` text of the installed interface packages (dependencies
   after a line of 80 ``=`` and ``MSG: pkg/msg/Type``, depth first, sorted, each
   once -- rosbag2's ``LocalMessageDefinitionSource``); channels with message
-  encoding ``cdr`` and metadata ``offered_qos_profiles`` (the YAML text);
+  encoding ``cdr`` and metadata ``offered_qos_profiles`` (the YAML text) and
+  ``topic_type_hash``;
   chunked, zstd or uncompressed, with message indexes, statistics and the
   ``rosbag2`` metadata record.
 
@@ -287,9 +288,11 @@ class _McapFile:
         self.schemas.append(rec)
         self.chunk.buf += rec
 
-    def add_channel(self, cid: int, sid: int, topic: str, qos_yaml: str) -> None:
-        rec = _record(_OP_CHANNEL, struct.pack("<HH", cid, sid) + _s(topic) + _s("cdr")
-                      + _string_map({"offered_qos_profiles": qos_yaml}))
+    def add_channel(self, cid: int, sid: int, topic: str, qos_yaml: str, type_hash: str) -> None:
+        meta = {"offered_qos_profiles": qos_yaml}
+        if type_hash:
+            meta["topic_type_hash"] = type_hash  # as rosbag2_storage_mcap writes it (Iron and later)
+        rec = _record(_OP_CHANNEL, struct.pack("<HH", cid, sid) + _s(topic) + _s("cdr") + _string_map(meta))
         self.channels.append(rec)
         self.chunk.buf += rec
         self.counts.setdefault(cid, 0)
@@ -533,7 +536,7 @@ class BagWriter:
                     by_id[ch.id] = ch
                     if text is not None:
                         f.add_schema(ch.schema_id, ch.msgtype, text)
-                    f.add_channel(ch.id, ch.schema_id, ch.topic, _qos_yaml(ch.qos))
+                    f.add_channel(ch.id, ch.schema_id, ch.topic, _qos_yaml(ch.qos), ch.digest)
                 if item is _FLUSH or time.monotonic() >= deadline:
                     self._flush_to_disk(by_id)
                     deadline = time.monotonic() + self.flush_period

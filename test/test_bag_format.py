@@ -149,6 +149,7 @@ def test_our_bag_reads_with_mcap_ros2_and_metadata_counts_match(tmp_path, compre
         for c in summary.channels.values():
             qos = yaml.safe_load(c.metadata["offered_qos_profiles"])
             assert qos[0]["reliability"] == "reliable" and qos[0]["history"] == "keep_last"
+            assert c.metadata["topic_type_hash"] == TS.hash_rihs01(summary.schemas[c.schema_id].name)
         positions, raws = [], {t: [] for t in expected}
         for schema, channel, message, decoded in reader.iter_decoded_messages(log_time_order=False):
             raws[channel.topic].append(message.data)
