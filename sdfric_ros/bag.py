@@ -70,7 +70,7 @@ __all__ = [
     "DEFAULT_RECORD_TOPICS", "TOPIC_TYPES", "BagError", "QosProfile", "RELIABLE", "BagWriter",
     "TopicInfo", "BagContents", "JointStateSample", "message_definition", "type_description_hash",
     "encode_joint_state", "joint_state_encoder", "decode_joint_state", "encode_diagnostic_array", "decode_diagnostic_array",
-    "write_trajectory_bag", "read_bag", "find_mcap",
+    "write_trajectory_bag", "read_bag", "find_mcaps",
 ]
 
 #: The topics the monitor records by default, and their types (DESIGN.md section 6).
@@ -852,13 +852,14 @@ class BagContents:
     metadata: dict | None = None  # metadata.yaml's rosbag2_bagfile_information, if present
 
 
-def find_mcap(path: str | os.PathLike) -> tuple[Path, dict | None]:
-    """The MCAP file of a bag directory (via metadata.yaml if present) or a bare .mcap path."""
+def find_mcaps(path: str | os.PathLike) -> tuple[list[Path], dict | None]:
+    """The MCAP files of a bag directory in order (metadata.yaml's ``relative_file_paths`` if
+    present, else every ``*.mcap`` sorted) or a bare .mcap path; and the metadata, if any."""
     p = Path(path)
     if not p.exists():
         raise BagError(f"bag {str(p)!r} does not exist")
     if p.is_file():
-        return p, None
+        return [p], None
     meta = None
     mfile = p / "metadata.yaml"
     if mfile.is_file():
@@ -871,14 +872,19 @@ def find_mcap(path: str | os.PathLike) -> tuple[Path, dict | None]:
             storage = meta.get("storage_identifier")
             if storage not in (None, "mcap"):
                 raise BagError(f"bag {str(p)!r} uses storage {storage!r}: only mcap bags can be read")
-            for rel in meta.get("relative_file_paths") or []:
-                f = p / str(rel)
-                if f.is_file() and f.suffix == ".mcap":
-                    return f, meta
-    files = sorted(p.glob("*.mcap"))
+            if meta.get("compression_mode") == "file":
+                raise BagError(f"bag {str(p)!r} is file-compressed ({meta.get('compression_format')}): "
+                               "decompress it first (ros2 bag decompress)")
+            listed = [p / str(rel) for rel in meta.get("relative_file_paths") or []]
+            files = [f for f in listed if f.is_file() and f.suffix == ".mcap"]
+            if files:
+                return files, meta
+        else:
+            meta = None
+    files = sorted(p.glob("*.mcap"), key=lambda f: [int(c) if c.isdigit() else c for c in re.split(r"(\d+)", f.name)])
     if not files:
         raise BagError(f"bag directory {str(p)!r} holds no .mcap file")
-    return files[0], meta if isinstance(meta, dict) else None
+    return files, meta
 
 
 def _decompress(name: str, data: bytes, size: int) -> bytes:
@@ -908,7 +914,18 @@ def read_bag(path: str | os.PathLike, topics: Iterable[str] | None = None,
     ``types`` (both None: all topics).  Raises :class:`BagError` (one line) for a missing,
     empty or non-MCAP file; a file cut short keeps what was complete and sets ``truncated``.
     """
-    mcap, meta = find_mcap(path)
+    files, meta = find_mcaps(path)
+    out = BagContents(files[0], "", {}, {}, metadata=meta)
+    want_topics = set(topics) if topics is not None else None
+    want_types = set(types) if types is not None else None
+    for mcap in files:
+        _read_file(mcap, out, want_topics, want_types)
+        if out.truncated:  # the readable part ends at the first cut
+            break
+    return out
+
+
+def _read_file(mcap: Path, out: BagContents, want_topics: set[str] | None, want_types: set[str] | None) -> None:
     try:
         data = mcap.read_bytes()
     except OSError as exc:
@@ -917,23 +934,21 @@ def read_bag(path: str | os.PathLike, topics: Iterable[str] | None = None,
         raise BagError(f"bag {str(mcap)!r} is empty")
     if not data.startswith(MAGIC):
         raise BagError(f"bag {str(mcap)!r} is not an MCAP file (bad magic bytes)")
-    want_topics = set(topics) if topics is not None else None
-    want_types = set(types) if types is not None else None
     schemas: dict[int, str] = {}
     channels: dict[int, TopicInfo] = {}
     keep: dict[int, list] = {}
-    out = BagContents(mcap, "", {}, {}, metadata=meta)
     view = memoryview(data)
 
     def channel(body: memoryview) -> None:
         cid, sid = struct.unpack_from("<HH", body, 0)
         topic, o = _str(body, 4)
         enc, o = _str(body, o)
-        info = TopicInfo(topic, schemas.get(sid, ""), enc)
         if cid in channels:
             return
+        info = out.topics.get(topic)  # the same topic in an earlier file of the bag continues
+        if info is None:
+            info = out.topics[topic] = TopicInfo(topic, schemas.get(sid, ""), enc)
         channels[cid] = info
-        out.topics[topic] = info
         selected = (want_topics is None and want_types is None) or \
             (want_topics is not None and topic in want_topics) or \
             (want_types is not None and info.msgtype in want_types)
@@ -999,4 +1014,3 @@ def read_bag(path: str | os.PathLike, topics: Iterable[str] | None = None,
         raise BagError(f"bag {str(mcap)!r} has MCAP profile {out.profile!r}: only 'ros2' bags can be read")
     if not out.topics and out.truncated:
         raise BagError(f"bag {str(mcap)!r} is truncated before any channel: {out.truncation}")
-    return out

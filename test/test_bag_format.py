@@ -237,3 +237,26 @@ def test_module_example_runs():
 
     import sdfric_ros.bag
     assert doctest.testmod(sdfric_ros.bag).failed == 0
+
+
+def test_split_bag_is_read_file_after_file(tmp_path):
+    enc = joint_state_encoder(("disk_joint",))
+    parts = []
+    for part in range(2):
+        with BagWriter(tmp_path / "parts", name=f"p{part}") as w:
+            w.add_topic("/joint_states", JOINT_STATE)
+            for k in range(part * 1000, part * 1000 + 1000):
+                w.write("/joint_states", enc(k * 1e-3, (0.0,), (0.0,), (float(k),)), k * 10**6)
+        parts.append(w)
+    split = tmp_path / "split"
+    split.mkdir()
+    (split / "split_0.mcap").write_bytes(parts[0].mcap_path.read_bytes())
+    (split / "split_1.mcap").write_bytes(parts[1].mcap_path.read_bytes())
+    bag = read_bag(split)  # without metadata.yaml: the files in numeric order
+    assert [int(decode_joint_state(d).effort[0]) for _, d in bag.messages["/joint_states"]] == list(range(2000))
+    assert bag.topics["/joint_states"].count == 2000 and not bag.truncated
+    info = yaml.safe_load((parts[0].path / "metadata.yaml").read_text())
+    info["rosbag2_bagfile_information"]["relative_file_paths"] = ["split_1.mcap", "split_0.mcap"]
+    (split / "metadata.yaml").write_text(yaml.safe_dump(info))
+    first = decode_joint_state(read_bag(split).messages["/joint_states"][0][1])
+    assert first.effort[0] == 1000.0  # metadata.yaml's order wins

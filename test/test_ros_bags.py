@@ -83,11 +83,19 @@ def test_recorder_parameters_and_unwritable_bag_dir_in_a_node(tmp_path, monkeypa
         ok = rclpy.create_node("monitor2", context=ctx, parameter_overrides=[
             Parameter("record", value=True), Parameter("bag_dir", value=str(tmp_path / "bags")),
             Parameter("compression", value="none")])
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from sensor_msgs.msg import JointState
+        ok.create_publisher(JointState, "/joint_states", QoSProfile(depth=7, reliability=ReliabilityPolicy.BEST_EFFORT))
         rec2 = BagRecorder.from_parameters(ok)
         assert rec2.error is None and rec2.status()["recording"] == "true"
         rec2.close()
         bag = read_bag(rec2.bag_path)
         assert set(bag.topics) == {"/joint_states", "/effort_controller/commands", "/diagnostics"}
+        meta = bag.metadata["topics_with_message_count"]
+        offered = {t["topic_metadata"]["name"]: t["topic_metadata"]["offered_qos_profiles"] for t in meta}
+        # the publisher's QoS as the graph reports it (DDS does not carry history/depth), as rosbag2 records it
+        assert offered["/joint_states"][0]["reliability"] == "best_effort"
+        assert offered["/diagnostics"][0]["reliability"] == "reliable"  # no publisher: the default
         for n in (plain, node, ok):
             n.destroy_node()
     finally:
