@@ -62,14 +62,15 @@ import time
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Iterable, Iterator, Sequence
+from typing import Callable, Iterable, Sequence
 
 import yaml
 
 __all__ = [
     "DEFAULT_RECORD_TOPICS", "TOPIC_TYPES", "BagError", "QosProfile", "RELIABLE", "BagWriter",
     "TopicInfo", "BagContents", "JointStateSample", "message_definition", "type_description_hash",
-    "encode_joint_state", "joint_state_encoder", "decode_joint_state", "encode_diagnostic_array", "decode_diagnostic_array",
+    "encode_joint_state", "joint_state_encoder", "decode_joint_state", "encode_diagnostic_array",
+    "decode_diagnostic_array",
     "write_trajectory_bag", "read_bag", "find_mcaps",
 ]
 

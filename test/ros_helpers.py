@@ -87,14 +87,16 @@ got, clocks = [], []
 stop = []
 signal.signal(signal.SIGTERM, lambda *a: stop.append(1))
 qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000, reliability=ReliabilityPolicy.RELIABLE)
-node.create_subscription(JointState, "/joint_states",
-                         lambda m: got.append((m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, m.position[0])), qos)
+def on_joint_state(m):
+    got.append((m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, m.position[0]))
+node.create_subscription(JointState, "/joint_states", on_joint_state, qos)
 node.create_subscription(Clock, "/clock", lambda m: clocks.append(m.clock.sec * 10**9 + m.clock.nanosec), qos)
 print("ready", flush=True)
 ex = SingleThreadedExecutor(); ex.add_node(node)
 while len(got) < n and not stop:
     ex.spin_once(timeout_sec=0.05)
+monotonic = all(a <= b for a, b in zip(clocks, clocks[1:]))
 print(json.dumps({"count": len(got), "stamps": [g[0] for g in got], "positions": [g[1] for g in got],
-                  "clocks": len(clocks), "clock_monotonic": all(a <= b for a, b in zip(clocks, clocks[1:]))}), flush=True)
+                  "clocks": len(clocks), "clock_monotonic": monotonic}), flush=True)
 node.destroy_node(); rclpy.shutdown()
 '''

@@ -17,7 +17,8 @@ from rosbags.typesys import Stores, get_typestore
 
 from sdfric_ros.bag import (DIAGNOSTIC_ARRAY, JOINT_STATE, BagError, BagWriter, JointStateSample,
                             decode_diagnostic_array, decode_joint_state, encode_diagnostic_array,
-                            encode_joint_state, joint_state_encoder, message_definition, read_bag, type_description_hash)
+                            encode_joint_state, joint_state_encoder, message_definition, read_bag,
+                            type_description_hash)
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 FLOAT64_MULTI_ARRAY = "std_msgs/msg/Float64MultiArray"

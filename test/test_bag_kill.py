@@ -31,8 +31,8 @@ w.add_topic("/joint_states", JOINT_STATE)
 print("bag", w.path, flush=True)
 def put(k):
     t = k * 0.001
-    w.write("/joint_states", encode_joint_state(JointStateSample(t, ("disk_joint",), (0.4 * 0.999 ** k,), (0.0,), (float(k),))),
-            int(k * 1e6))
+    msg = JointStateSample(t, ("disk_joint",), (0.4 * 0.999 ** k,), (0.0,), (float(k),))
+    w.write("/joint_states", encode_joint_state(msg), int(k * 1e6))
 k = 0
 if mode == "term":
     while not stop.is_set():

@@ -9,6 +9,7 @@ import json
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -140,3 +141,26 @@ def test_replay_bad_input_is_one_line(tmp_path):
                            text=True, timeout=120)
         assert r.returncode == 2 and r.stderr.startswith("replay: error: ") and r.stderr.count("\n") == 1, r.stderr
         assert words in r.stderr
+
+
+def test_sigkilled_recorder_keeps_everything_older_than_flush_period(tmp_path):
+    env = ros_env(65)
+    n = 1500
+    rec = subprocess.Popen([sys.executable, "-m", "sdfric_ros.recorder", "--ros-args", "-p", f"bag_dir:={tmp_path}",
+                            "-p", "record_topics:=['/joint_states']", "-p", "flush_period:=0.1"],
+                           env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        path = Path(rec.stdout.readline().split("bag: ", 1)[1].strip())
+        pub = subprocess.run([sys.executable, "-c", PUBLISHER, str(n), "0.002"], env=env, capture_output=True,
+                             text=True, timeout=180)
+        assert pub.returncode == 0, pub.stderr
+        # every message was acknowledged by the recorder's reader; ten flush periods later all are on disk
+        time.sleep(1.0)
+    finally:
+        rec.kill()
+        rec.communicate(timeout=60)
+    bag = read_bag(path)
+    assert bag.truncated  # no summary: the process never closed the file
+    assert [int(decode_joint_state(d).effort[0]) for _, d in bag.messages["/joint_states"]] == list(range(n))
+    a = analyze_bag(path)
+    assert a.truncated and a.n_messages == n
