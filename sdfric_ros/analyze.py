@@ -387,6 +387,9 @@ def format_report(a: BagAnalysis) -> str:
              + (f", {a.series.skipped} skipped" if a.series is not None and a.series.skipped else "")]
     if a.truncated:
         lines.append(f"TRUNCATED: analysed the readable part ({a.truncation})")
+    if a.sampling["non_increasing"] * 2 > a.sampling["n_samples"]:
+        lines.append("WARNING: most header stamps do not increase (a driver that leaves them unset?); the "
+                     "estimator skips repeated stamps")
     lines += [
         f"sampling: {s['n_samples']} samples, dt mean {_f(s['dt_mean'], 's')}, min {_f(s['dt_min'], 's')}, "
         f"max {_f(s['dt_max'], 's')}, jitter (std) {_f(s['dt_jitter'], 's')}"

@@ -6,21 +6,19 @@ Every ROS process gets ``ROS_DOMAIN_ID`` in 40..69 (this suite's range on shared
 
 from __future__ import annotations
 
-import itertools
 import os
 import sys
 from pathlib import Path
 
 VENV = Path(sys.prefix)
-_domains = itertools.count(40 + (os.getpid() % 3) * 10)  # 40..69, spread per pytest process
 
 
-def ros_env(domain: int | None = None) -> dict[str, str]:
+def ros_env(domain: int) -> dict[str, str]:
+    """The environment of a ROS process of one test graph (each test its own domain, 40..69)."""
+    if not 40 <= domain <= 69:
+        raise ValueError(f"ROS_DOMAIN_ID {domain} is outside this suite's range 40..69")
     env = dict(os.environ)
-    d = next(_domains) if domain is None else domain
-    if not 40 <= d <= 69:
-        d = 40 + d % 30
-    env["ROS_DOMAIN_ID"] = str(d)
+    env["ROS_DOMAIN_ID"] = str(domain)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     prefix = env.get("AMENT_PREFIX_PATH", "")
     env["AMENT_PREFIX_PATH"] = os.pathsep.join(p for p in (str(VENV), prefix) if p)
