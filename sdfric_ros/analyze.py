@@ -6,7 +6,8 @@ CDR decoder, and runs the monitor's estimator
 (:func:`sdfric_ros.envelope.estimate_envelope`) on the header stamps and
 positions of one joint.  With the loop parameters -- recorded in the bag's own
 /diagnostics (DiagnosticArray key/values ``kp, sample_period, inertia,
-viscous_damping, coulomb_friction, setpoint, initial_position, joint_name``)
+viscous_damping, coulomb_friction, setpoint, initial_position, joint_name``, and
+the estimator's ``hysteresis, rest_time`` if the monitor changed them)
 or from ``--config`` -- it also prints the theory (:func:`analysis.analytic`)
 and whether the measured envelope agrees with it.
 
@@ -37,7 +38,7 @@ from sdfric_ros.parameters import ControlParameters, DiskParameters, ParameterEr
 DEFAULT_JOINT = "disk_joint"
 #: Diagnostic keys read as loop parameters (the monitor publishes them in its status values).
 PARAMETER_KEYS = ("kp", "sample_period", "inertia", "viscous_damping", "coulomb_friction", "setpoint",
-                  "initial_position", "velocity_amplitude")
+                  "initial_position", "velocity_amplitude", "hysteresis", "rest_time")
 _U32 = struct.Struct("<I")
 _U32_BE = struct.Struct(">I")
 
@@ -305,7 +306,10 @@ def analyze_bag(path: str | Path, *, topic: str | None = None, joint: str | None
         seen = joint_names(messages)
         raise BagError(f"--joint {joint!r} is not in topic {name!r}: joints {', '.join(seen) or 'none'}")
     setpoint = float(params["setpoint"]) if isinstance(params.get("setpoint"), float) else 0.0
-    estimate = estimate_envelope(series.t, series.x, setpoint=setpoint)
+    # the monitor's estimator settings, when it recorded them, so that both give the same verdict
+    settings = {k: float(params[k]) for k in ("hysteresis", "rest_time")
+                if isinstance(params.get(k), float) and params[k] > 0.0}
+    estimate = estimate_envelope(series.t, series.x, setpoint=setpoint, **settings)
     sampling = sampling_statistics(series.t)
     theory, agrees = _theory(params, estimate, float(series.x[0]), setpoint, sampling["dt_mean"])
     return BagAnalysis(str(bag.path), name, joint, len(messages), bag.truncated, bag.truncation, estimate,

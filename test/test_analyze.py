@@ -94,6 +94,15 @@ def test_diagnostics_are_read_tolerantly(tmp_path):
     assert p == {"kp": 0.5, "sample_period": 1.5e-3, "inertia": 7.58e-5, "joint_name": "disk_joint"}
 
 
+def test_recorded_estimator_settings_are_used(tmp_path, point_a):
+    _, _, run, _ = point_a
+    coarse = write_trajectory_bag(tmp_path, run.t, run.x, run.v, name="coarse", parameters={"hysteresis": 0.05})
+    ref = estimate_envelope(run.t, run.x, hysteresis=0.05)
+    a = analyze_bag(coarse)
+    assert len(ref.amplitudes) != len(estimate_envelope(run.t, run.x).amplitudes)
+    assert a.estimate.amplitudes == pytest.approx(ref.amplitudes, abs=1e-12)
+
+
 def test_theory_from_config(tmp_path, point_a, capsys):
     cfg, pt, run, _ = point_a
     bare = write_trajectory_bag(tmp_path, run.t, run.x, run.v, run.u, name="no_diagnostics")
