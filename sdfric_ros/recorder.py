@@ -12,7 +12,7 @@ Integration into the monitor node (the five lines)::
     declare_recording_parameters(self)                              # __init__, with the other parameters
     self.recorder = BagRecorder.from_parameters(self)                # None unless record:=true
     values.update(self.recorder.status() if self.recorder else {})   # into the /diagnostics status values
-    if self.recorder: self.recorder.close()                          # SIGINT/SIGTERM handler, before destroy_node
+    if self.recorder: self.recorder.close()                          # after the spin loop ends (SIGINT/SIGTERM)
 
 Parameters (all read-only at run time; :func:`declare_recording_parameters`):
 ``record`` (bool, false), ``bag_dir`` (string, ``bags``: parent folder, one new
