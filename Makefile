@@ -33,6 +33,7 @@ test: $(STAMP)
 bench: $(STAMP)
 	$(VENV)/bin/sdfric bench sim --markdown BENCHMARKS.md
 	$(VENV)/bin/sdfric bench chart --markdown BENCHMARKS.md
+	$(VENV)/bin/sdfric bench bag --repeat 2 --markdown BENCHMARKS.md
 
 # the README's figures: the report's PNGs copied to docs/figures
 figures: $(STAMP)

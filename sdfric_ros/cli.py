@@ -211,6 +211,11 @@ def cmd_report(args: argparse.Namespace) -> int:
     return run_report(args)
 
 
+def cmd_analyze(args: argparse.Namespace) -> int:
+    from sdfric_ros import analyze
+    return analyze.run(args)
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from sdfric_ros import bench
     return bench.run(args)
@@ -257,9 +262,15 @@ def build_parser() -> argparse.ArgumentParser:
     chart_cli.add_chart_parser(sub, _real, cmd_chart)
     chart_cli.add_report_parser(sub, _real, cmd_report)
 
+    p = sub.add_parser("analyze", help="envelope verdict of a recorded bag (rosbag2 MCAP), no ROS needed")
+    from sdfric_ros.analyze import add_arguments as add_analyze_arguments
+    add_analyze_arguments(p)
+    p.set_defaults(func=cmd_analyze)
+
     p = sub.add_parser("bench", help="benchmarks; write their tables into BENCHMARKS.md")
-    p.add_argument("what", choices=("sim", "chart"), help="sim: exact simulator vs solve_ivp with events; "
-                   "chart: the 200 x 200 simulated chart, batch vs scalar simulator")
+    p.add_argument("what", choices=("sim", "chart", "bag"), help="sim: exact simulator vs solve_ivp with events; "
+                   "chart: the 200 x 200 simulated chart, batch vs scalar simulator; "
+                   "bag: bag record/analyze throughput vs rosbags")
     p.add_argument("--markdown", metavar="FILE", help="replace this benchmark's section in FILE")
     p.add_argument("--repeat", type=int, default=3)
     p.set_defaults(func=cmd_bench)
