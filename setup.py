@@ -28,6 +28,9 @@ setup(
     entry_points={
         "console_scripts": [
             "sdfric = sdfric_ros.cli:main",
+            "plant = sdfric_ros.nodes.plant:main",
+            "controller = sdfric_ros.nodes.controller:main",
+            "monitor = sdfric_ros.nodes.monitor:main",
         ],
     },
 )

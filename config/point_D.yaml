@@ -1,0 +1,29 @@
+# ROS 2 parameters of the sdfric_ros nodes at Table 2 point D (tau = 0.00033 s, kp = 0.6 N m/rad);
+# otherwise identical to config/sdfric.yaml (generated from it and config/paper.yaml).
+#   <exe> --ros-args --params-file config/point_D.yaml
+/**:
+  ros__parameters:
+    # the disk (plant integrates it; monitor computes the theory from it)
+    inertia: 7.58e-5          # m [kg m^2]
+    viscous_damping: 1.0e-4   # b [N m s]
+    coulomb_friction: 1.05e-2 # fC [N m]
+    initial_position: 0.4     # x0 [rad]
+    initial_velocity: 0.0     # v0 [rad/s]
+    # the controller (monitor: for the theory)
+    sample_period: 0.00033     # tau [s]; sim mode: the lockstep step (read-only)
+    kp: 0.6                   # [N m/rad], tunable at run time
+    setpoint: 0.0             # x_d [rad], tunable at run time
+    max_effort: .inf          # torque clamp [N m]; the paper has none
+    joint_name: disk_joint
+    time_mode: sim            # sim (lockstep, /clock from the plant) | realtime (wall clock)
+    diagnostic_period: 0.25   # [s]
+    # plant
+    publish_period: 5.0e-4    # realtime mode: /joint_states period [s]
+    command_timeout: 0.1      # watchdog [s]: no command -> torque 0
+    sim_duration: 0.0         # sim mode: stop at this simulated time [s]; 0 = run for ever
+    min_subscribers: 1        # sim mode: /joint_states readers to wait for before sample 0
+    resend_period: 0.05       # sim mode: re-publish the waiting state after this [s]
+    # monitor
+    velocity_amplitude: 32.4593  # describing-function V [rad/s] (Table 1)
+    hysteresis: 1.0e-6        # envelope estimator [rad]
+    rest_time: 0.05           # envelope estimator [s]

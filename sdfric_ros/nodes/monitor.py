@@ -1,0 +1,125 @@
+"""``monitor``: the envelope of the vibration, observed and predicted, on ``/diagnostics``.
+
+Subscribes ``/joint_states`` (picks ``joint_name``) and
+``/effort_controller/commands``; feeds :class:`sdfric_ros.loop.MonitorLogic`
+(the :class:`~sdfric_ros.envelope.EnvelopeEstimator` of ``sdfric analyze``)
+with the **header stamps**, never arrival times, so live, replayed and offline
+analysis of the same data agree.  Every ``diagnostic_period`` (steady clock,
+so a final status still comes after the plant stopped) it publishes one
+DiagnosticStatus for the joint, named ``monitor: <joint>``: envelope class, r,
+c, unstable limit-cycle amplitude, identified Delta and fC ~ kp Delta, time to
+rest, and beside them the theory for the current parameters
+(``analysis.analytic``: frictionless, describing-function and Eq. 24 verdicts,
+x0_cr, the predicted envelope) and ``agree``.  The theory uses
+``initial_position - setpoint`` as the initial amplitude.  Changing kp,
+setpoint or the disk at run time recomputes the theory; a new setpoint also
+restarts the estimation.
+
+Bag recording: :meth:`MonitorNode._attach_recorder` is the seam (the recorder
+of ``sdfric_ros.bag`` attaches raw subscriptions to any Node; its parameters
+``record``, ``bag_dir``, ... are declared there).
+"""
+
+from __future__ import annotations
+
+import sys
+
+from diagnostic_msgs.msg import DiagnosticArray
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from sdfric_ros.loop import DropCounter, Dropped, MonitorLogic, check_command, pick_joint
+from sdfric_ros.node_params import MONITOR
+from sdfric_ros.nodes.common import ERROR, OK, RELIABLE, WARN, ParameterizedNode, diagnostic_array, main_for, \
+    status
+from sdfric_ros.parameters import ControlParameters, DiskParameters
+
+
+class MonitorNode(ParameterizedNode):
+    """Envelope estimation and theory for one joint."""
+
+    def __init__(self) -> None:
+        super().__init__("monitor", MONITOR)
+        self.apply_sim_time()
+        self.joint = self.p("joint_name")
+        self.mode = self.p("time_mode")
+        self.logic = MonitorLogic(*self._theory_inputs(), hysteresis=self.p("hysteresis"),
+                                  rest_time=self.p("rest_time"))
+        self.drops = DropCounter()
+        self.command_drops = DropCounter()
+        self.add_post_set_parameters_callback(self._on_parameters)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE)
+        self.create_subscription(JointState, "/joint_states", self._on_state, RELIABLE)
+        self.create_subscription(Float64MultiArray, "/effort_controller/commands", self._on_command, RELIABLE)
+        self.recorder = None
+        self._attach_recorder()
+        self.create_timer(self.p("diagnostic_period"), self._publish_diagnostics, clock=self.steady)
+        self.get_logger().info(f"monitor for '{self.joint}' ({self.mode} mode); theory: "
+                               f"{self.logic.theory.envelope} envelope")
+
+    def _attach_recorder(self) -> None:
+        """Seam for bag recording (next issue): declare ``record``, ``bag_dir``, ... and attach a recorder here.
+
+        The recorder (``sdfric_ros.bag``) adds raw subscriptions to this node; it
+        must not change what the monitor computes.  ``close`` stops it.
+        """
+
+    def _theory_inputs(self) -> tuple[DiskParameters, ControlParameters, float, float]:
+        disk = DiskParameters(self.p("inertia"), self.p("viscous_damping"), self.p("coulomb_friction"))
+        control = ControlParameters(self.p("sample_period"), self.p("kp"), self.p("setpoint"), self.p("max_effort"))
+        return disk, control, self.p("initial_position") - self.p("setpoint"), self.p("velocity_amplitude")
+
+    def _on_parameters(self, params: list) -> None:
+        old_setpoint = self.logic.control.setpoint
+        self.logic.set_parameters(*self._theory_inputs())
+        if self.logic.control.setpoint != old_setpoint:
+            self.logic.reset()
+
+    def _on_state(self, msg: JointState) -> None:
+        try:
+            x, _, _ = pick_joint(msg.name, msg.position, msg.velocity, msg.effort, self.joint)
+        except Dropped as exc:
+            self.drops.add(exc.kind)
+            self.get_logger().warn(f"dropped joint state: {exc}", throttle_duration_sec=1.0)
+            return
+        self.logic.update(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec, x)
+
+    def _on_command(self, msg: Float64MultiArray) -> None:
+        try:
+            u = check_command(msg.data)
+        except Dropped as exc:
+            self.command_drops.add(exc.kind)
+            self.get_logger().warn(f"dropped command: {exc}", throttle_duration_sec=1.0)
+            return
+        self.logic.command(u)
+
+    def _publish_diagnostics(self) -> None:
+        values, agree = self.logic.report()
+        env = values["envelope"]
+        th = values["theory_envelope"]
+        if values["n_samples"] == 0:
+            level, message = WARN, f"no state of '{self.joint}' yet"
+        elif agree is None:
+            level, message = OK, f"observed {env}; theory {th}"
+        elif agree:
+            level, message = OK, f"observed {env} = theory {th}"
+        else:
+            level, message = ERROR, f"observed {env} but theory says {th}"
+        if self.drops.total or self.command_drops.total:
+            level = max(level, WARN)
+            message += f"; dropped {self.drops.total} states, {self.command_drops.total} commands"
+        items = [("joint", self.joint), ("kp", self.logic.control.kp), *values.items(), *self.drops.items(),
+                 *self.command_drops.items("dropped_command")]
+        self.pub_diag.publish(diagnostic_array(self, [status(f"monitor: {self.joint}", self.joint, level, message,
+                                                             items)]))
+
+    def close(self) -> None:
+        self._publish_diagnostics()
+
+
+def main(args: list[str] | None = None) -> int:
+    return main_for("monitor", MonitorNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
