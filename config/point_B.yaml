@@ -22,6 +22,7 @@
     command_timeout: 0.1      # watchdog [s]: no command -> torque 0
     sim_duration: 0.0         # sim mode: stop at this simulated time [s]; 0 = run for ever
     min_subscribers: 1        # sim mode: /joint_states readers to wait for before sample 0
+    clock_period: 0.01        # sim mode: /clock every this much simulated time [s]; 0 = every sample
     resend_period: 0.05       # sim mode: re-publish the waiting state after this [s]
     # monitor
     velocity_amplitude: 32.4593  # describing-function V [rad/s] (Table 1)

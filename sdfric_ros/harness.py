@@ -159,7 +159,8 @@ class Samples:
 class Collector:
     """An rclpy node in this process on its own context: records what the loop publishes."""
 
-    def __init__(self, domain_id: int, joint: str = "disk_joint", name: str = "collector") -> None:
+    def __init__(self, domain_id: int, joint: str = "disk_joint", name: str = "collector",
+                 states: bool = True) -> None:
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
@@ -168,7 +169,7 @@ class Collector:
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64MultiArray
 
-        from sdfric_ros.nodes.common import RELIABLE
+        from sdfric_ros.nodes.common import RELIABLE, RELIABLE_ALL
         self._rclpy = rclpy
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
@@ -180,11 +181,13 @@ class Collector:
         self.commands: list[list[float]] = []
         self.status: dict[str, dict] = {}  # last status per name: {"level", "message", **values}
         self.status_count: dict[str, int] = {}
-        self.node.create_subscription(JointState, "/joint_states", self._on_state, RELIABLE)
-        self.node.create_subscription(Float64MultiArray, "/effort_controller/commands",
-                                      lambda m: self.commands.append(list(m.data)), RELIABLE)
+        if states:
+            self.node.create_subscription(JointState, "/joint_states", self._on_state, RELIABLE_ALL)
+            self.node.create_subscription(Float64MultiArray, "/effort_controller/commands",
+                                          lambda m: self.commands.append(list(m.data)), RELIABLE_ALL)
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, RELIABLE)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        from sdfric_ros.nodes.common import make_executor
+        self.executor = make_executor(self.context)
         self.executor.add_node(self.node)
 
     def _on_state(self, msg) -> None:
@@ -252,11 +255,13 @@ class LoopRun:
 
 def run_loop(params_files: Sequence[str | Path], duration: float, *, overrides: dict | None = None,
              log_dir: str | Path, timeout: float = 120.0, executables: dict[str, str] | None = None,
-             domain_id: int | None = None) -> LoopRun:
+             domain_id: int | None = None, collect_states: bool = True) -> LoopRun:
     """Plant, controller and monitor in sim mode for ``duration`` simulated seconds; collect everything.
 
     The plant waits for three /joint_states readers (controller, monitor and the
-    collector) before sample 0, so every sample from 0 on is seen.  Returns once
+    collector) before sample 0, so every sample from 0 on is seen.  With
+    ``collect_states=False`` (the benchmark) the collector only listens to
+    /diagnostics and is not a reader of the loop's topics.  Returns once
     the plant has finished and the monitor has reported on every sample.
     """
     log_dir = Path(log_dir)
@@ -267,8 +272,8 @@ def run_loop(params_files: Sequence[str | Path], duration: float, *, overrides: 
     try:
         env = ros_env(domain.id)
         common = {"time_mode": "sim", **(overrides or {})}
-        plant_over = {**common, "sim_duration": float(duration), "min_subscribers": 3}
-        collector = Collector(domain.id, joint=str(common.get("joint_name", "disk_joint")))
+        plant_over = {**common, "sim_duration": float(duration), "min_subscribers": 3 if collect_states else 2}
+        collector = Collector(domain.id, joint=str(common.get("joint_name", "disk_joint")), states=collect_states)
         exes = executables or {}
         for name, over in (("plant", plant_over), ("controller", common), ("monitor", common)):
             procs.append(start(name, node_command(name, params_files, over, exes.get(name)), env, log_dir))
@@ -280,7 +285,8 @@ def run_loop(params_files: Sequence[str | Path], duration: float, *, overrides: 
             if plant.get("finished") and not expected:
                 expected.append(int(plant["sample"]) + 1)
             mon = next((v for k, v in collector.status.items() if k.startswith("monitor:")), {})
-            return bool(expected) and len(s.stamps) >= expected[0] and mon.get("n_samples", -1) >= expected[0]
+            return bool(expected) and (len(s.stamps) >= expected[0] or not collect_states) and \
+                mon.get("n_samples", -1) >= expected[0]
 
         ok = collector.spin_until(done, timeout, procs)
         arrivals = collector.samples.arrivals
@@ -298,3 +304,79 @@ def run_loop(params_files: Sequence[str | Path], duration: float, *, overrides: 
         if collector is not None:
             collector.close()
         domain.release()
+
+
+# --- raw rclpy request-response (the benchmark's reference) -----------------------------------------
+
+def echo_main() -> int:
+    """``python -m sdfric_ros.harness echo``: answer every /sdfric_ping Float64MultiArray on /sdfric_pong."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.signals import SignalHandlerOptions
+    from std_msgs.msg import Float64MultiArray
+
+    from sdfric_ros.nodes.common import RELIABLE, make_executor
+
+    def _stop(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, _stop)
+    signal.signal(signal.SIGINT, _stop)
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node("sdfric_echo")
+    pub = node.create_publisher(Float64MultiArray, "/sdfric_pong", RELIABLE)
+    node.create_subscription(Float64MultiArray, "/sdfric_ping", pub.publish, RELIABLE)
+    executor = make_executor()
+    executor.add_node(node)
+    try:
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.05)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return 0
+
+
+def raw_round_trips(n: int, *, log_dir: str | Path, timeout: float = 60.0) -> float:
+    """Round trips per second of a bare rclpy publish -> echo process -> subscription loop (same QoS)."""
+    from std_msgs.msg import Float64MultiArray
+
+    from sdfric_ros.nodes.common import RELIABLE
+    log_dir = Path(log_dir)
+    log_dir.mkdir(parents=True, exist_ok=True)
+    with allocate_domain() as domain:
+        collector = Collector(domain.id, name="sdfric_ping")
+        proc = start("echo", [sys.executable, "-m", "sdfric_ros.harness", "echo"], ros_env(domain.id), log_dir)
+        try:
+            node = collector.node
+            pub = node.create_publisher(Float64MultiArray, "/sdfric_ping", RELIABLE)
+            got: list[float] = []
+            node.create_subscription(Float64MultiArray, "/sdfric_pong", lambda m: got.append(m.data[0]), RELIABLE)
+            # wait until both directions are matched and one message went round
+            if not collector.spin_until(lambda: pub.get_subscription_count() > 0 and
+                                        node.count_publishers("/sdfric_pong") > 0, timeout, [proc]):
+                raise RuntimeError("echo process not discovered: " + proc.output()[-300:])
+            while not got:
+                pub.publish(Float64MultiArray(data=[-1.0]))
+                collector.spin_until(lambda: bool(got), 0.2, [proc])
+            got.clear()
+            t0 = time.perf_counter()
+            for i in range(n):
+                pub.publish(Float64MultiArray(data=[float(i)]))
+                if not collector.spin_until(lambda: len(got) > i, timeout, [proc]):
+                    raise RuntimeError(f"echo lost after {i} round trips")
+            return n / (time.perf_counter() - t0)
+        finally:
+            proc.terminate()
+            collector.close()
+
+
+if __name__ == "__main__":
+    if sys.argv[1:] == ["echo"]:
+        sys.exit(echo_main())
+    sys.exit("usage: python -m sdfric_ros.harness echo")

@@ -85,6 +85,8 @@ _ALL = [
        read_only=True),
     Spec("min_subscribers", int, 1, "sim mode: wait for this many /joint_states subscribers before sample 0",
          low=0, high=100, read_only=True),
+    _f("clock_period", 0.01, "sim mode: publish /clock when this much simulated time passed [s] (0: every sample)",
+       0.0, 60.0, read_only=True),
     _f("resend_period", 0.05, "sim mode: re-publish the waiting state after this long without a command [s]",
        0.0, 60.0, low_open=True, read_only=True),
     # monitor only
@@ -97,7 +99,7 @@ SPECS: dict[str, Spec] = {s.name: s for s in _ALL}
 
 PLANT = ("inertia", "viscous_damping", "coulomb_friction", "initial_position", "initial_velocity",
          "joint_name", "time_mode", "sample_period", "publish_period", "command_timeout", "sim_duration",
-         "min_subscribers", "resend_period", "diagnostic_period")
+         "min_subscribers", "clock_period", "resend_period", "diagnostic_period")
 CONTROLLER = ("joint_name", "time_mode", "sample_period", "kp", "setpoint", "max_effort", "diagnostic_period")
 MONITOR = ("joint_name", "time_mode", "inertia", "viscous_damping", "coulomb_friction", "initial_position",
            "sample_period", "kp", "setpoint", "max_effort", "velocity_amplitude", "hysteresis", "rest_time",

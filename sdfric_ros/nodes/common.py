@@ -10,6 +10,7 @@ parameter at start-up prints one line ``<node>: error: ...`` and exits 2.
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 from typing import Callable, Iterable, Sequence
@@ -28,8 +29,10 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sdfric_ros.loop import format_value
 from sdfric_ros.node_params import Spec, specs_for, validate
 
-#: Reliable, keep-last 100: no sample of the lockstep is ever dropped by the middleware.
-RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
+#: Reliable, keep-last 1000: publishers and the lockstep's own subscriptions.
+RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+#: Reliable, keep-all: observers that must see every sample even while they lag (monitor, test collector).
+RELIABLE_ALL = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 
@@ -121,6 +124,19 @@ def diagnostic_array(node: Node, statuses: list[DiagnosticStatus]) -> Diagnostic
     return msg
 
 
+def make_executor(context=None):
+    """The executor of every node: ``SDFRIC_EXECUTOR=events`` (default) or ``single``.
+
+    Both are driven by ``spin_once(timeout_sec)`` (the wheel's EventsExecutor.spin()
+    busy-loops and ignores signals; its MultiThreadedExecutor starves pub/sub).
+    """
+    kind = os.environ.get("SDFRIC_EXECUTOR", "events")
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
+
+
 def _terminate(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
@@ -135,7 +151,7 @@ def main_for(prog: str, factory: Callable[[], Node], args: Sequence[str] | None 
         rclpy.init(args=sys.argv if args is None else list(args),
                    signal_handler_options=SignalHandlerOptions.NO)
         node = factory()
-        executor = SingleThreadedExecutor()
+        executor = make_executor()
         executor.add_node(node)
         while rclpy.ok():
             executor.spin_once(timeout_sec=0.05)

@@ -30,7 +30,7 @@ from std_msgs.msg import Float64MultiArray
 
 from sdfric_ros.loop import DropCounter, Dropped, MonitorLogic, check_command, pick_joint
 from sdfric_ros.node_params import MONITOR
-from sdfric_ros.nodes.common import ERROR, OK, RELIABLE, WARN, ParameterizedNode, diagnostic_array, main_for, \
+from sdfric_ros.nodes.common import ERROR, OK, RELIABLE, RELIABLE_ALL, WARN, ParameterizedNode, diagnostic_array, main_for, \
     status
 from sdfric_ros.parameters import ControlParameters, DiskParameters
 
@@ -49,8 +49,8 @@ class MonitorNode(ParameterizedNode):
         self.command_drops = DropCounter()
         self.add_post_set_parameters_callback(self._on_parameters)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE)
-        self.create_subscription(JointState, "/joint_states", self._on_state, RELIABLE)
-        self.create_subscription(Float64MultiArray, "/effort_controller/commands", self._on_command, RELIABLE)
+        self.create_subscription(JointState, "/joint_states", self._on_state, RELIABLE_ALL)
+        self.create_subscription(Float64MultiArray, "/effort_controller/commands", self._on_command, RELIABLE_ALL)
         self.recorder = None
         self._attach_recorder()
         self.create_timer(self.p("diagnostic_period"), self._publish_diagnostics, clock=self.steady)

@@ -7,7 +7,10 @@ mode ``/clock``, and ``/diagnostics``; subscribes ``/effort_controller/commands`
 (std_srvs/Trigger) puts the disk back to the initial state.
 
 Sim mode (the lockstep, DESIGN.md section 6).  The plant is the only /clock
-source.  Sample j: publish /clock = t_j and the state stamped t_j = j tau, then
+source.  Sample j: publish the state stamped t_j = j tau (and /clock = t_j when
+``clock_period`` of simulated time has passed since the last /clock -- every
+sample with ``clock_period: 0``; a /clock per sample costs a quarter of the loop
+rate and nothing computes from it: the controller ticks on the stamps), then
 wait for the next command; its arrival integrates [t_j, t_{j+1}) exactly with
 that torque and publishes sample j + 1 at once.  Nothing is timed, so the loop
 runs as fast as the middleware allows and reproduces ``simulate()`` sample for
@@ -69,6 +72,7 @@ class PlantNode(ParameterizedNode):
         self.waiting = False
         self._last_publish = self.steady.now()
         self._last_command = self.steady.now()
+        self._t_start = self._t_finish = None
         self.add_post_set_parameters_callback(self._on_parameters)
         self.pub_state = self.create_publisher(JointState, "/joint_states", RELIABLE)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE)
@@ -79,6 +83,8 @@ class PlantNode(ParameterizedNode):
         self.last_sample = int(sim_duration / self.tau + 1e-9) if sim_duration > 0 else None
         if self.mode == "sim":
             self.pub_clock = self.create_publisher(ClockMsg, "/clock", RELIABLE)
+            self.clock_period = self.p("clock_period")
+            self._next_clock = 0.0
             self.create_timer(min(self.p("resend_period"), 0.01), self._sim_watch, clock=self.steady)
         else:
             self.clock = self.get_clock()
@@ -113,11 +119,12 @@ class PlantNode(ParameterizedNode):
         return Time(nanoseconds=self.t_origin + stamp_ns(t))
 
     # -- publishing -----------------------------------------------------------------------------
-    def _publish_state(self) -> None:
+    def _publish_state(self, force_clock: bool = False) -> None:
         m = self.model
         stamp = self._stamp(m.t).to_msg()
-        if self.mode == "sim":
+        if self.mode == "sim" and (force_clock or m.t >= self._next_clock or self.last_sample == m.j):
             self.pub_clock.publish(ClockMsg(clock=stamp))
+            self._next_clock = m.t + self.clock_period - 1e-12
         msg = JointState(name=[self.joint], position=[m.x], velocity=[m.v],
                          effort=[0.0 if self.timed_out else m.applied])
         msg.header.stamp = stamp
@@ -131,7 +138,7 @@ class PlantNode(ParameterizedNode):
             if self.pub_state.get_subscription_count() >= self.p("min_subscribers") and \
                     self.sub_cmd.get_publisher_count() >= 1:
                 self.started = self.waiting = True
-                self._last_command = now
+                self._last_command = self._t_start = now
                 self._publish_state()
             return
         if not self.waiting:
@@ -142,7 +149,7 @@ class PlantNode(ParameterizedNode):
             self.get_logger().warn(f"no command for {idle:.3g} s: torque 0, lockstep paused at t = {self.model.t:g} s")
         if (now - self._last_publish).nanoseconds * 1e-9 >= self.p("resend_period"):
             self.resends += 1
-            self._publish_state()
+            self._publish_state(force_clock=True)
 
     def _sim_command(self, u: float) -> None:
         if not self.waiting:
@@ -158,6 +165,7 @@ class PlantNode(ParameterizedNode):
                 self.finished = True
                 self.waiting = False
                 m.u = u
+                self._t_finish = self.steady.now()
                 self.get_logger().info(f"sim_duration reached: {m.j + 1} samples, t = {m.t:g} s")
             return
         if self.reset_pending:
@@ -235,6 +243,9 @@ class PlantNode(ParameterizedNode):
                   ("commands", self.n_commands), ("resends", self.resends),
                   ("unexpected_commands", self.unexpected_commands), ("reversals", m.n_reversals),
                   ("sticks", m.n_sticks), ("finished", self.finished), *self.drops.items()]
+        if self.mode == "sim" and self._t_start is not None:
+            wall = ((self._t_finish or self.steady.now()) - self._t_start).nanoseconds * 1e-9
+            values += [("wall_seconds", wall), ("samples_per_second", m.j / wall if wall > 0 else None)]
         self.pub_diag.publish(diagnostic_array(self, [status(f"plant: {self.joint}", self.joint, level, message,
                                                              values)]))
 
