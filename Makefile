@@ -24,6 +24,7 @@ demo: $(STAMP)
 	@mkdir -p $(OUT)
 	$(VENV)/bin/sdfric points
 	$(VENV)/bin/sdfric simulate --point A --csv $(OUT)/point_A.csv
+	$(VENV)/bin/sdfric loop --point A
 
 test: $(STAMP)
 	$(PY) -m pytest -q test

@@ -92,7 +92,75 @@ def replace_section(path: Path, name: str, body: str, title: str) -> None:
     path.write_text(text)
 
 
-BENCHMARKS = {"sim": (bench_sim, "Exact simulator vs solve_ivp with events (`sdfric bench sim`)")}
+def bench_ros(repeat: int) -> str:
+    """Three-process lockstep rate vs raw rclpy round trips (same run); realtime timer periods at 1 and 4 ms."""
+    import statistics
+    import tempfile
+
+    from sdfric_ros import harness
+    from sdfric_ros.config import package_config_dir
+    params = [package_config_dir() / "sdfric.yaml"]
+    duration = 6.0  # point A: 3001 samples
+    raw, loop = [], []
+    with tempfile.TemporaryDirectory(prefix="sdfric_bench_") as tmp:
+        for _ in range(max(1, repeat)):
+            raw.append(harness.raw_round_trips(3000, log_dir=tmp))
+            run = harness.run_loop(params, duration, log_dir=tmp, collect_states=False)
+            plant = next(v for k, v in run.status.items() if k.startswith("plant:"))
+            if not run.completed or run.monitor.get("n_samples") != plant["sample"] + 1:
+                raise RuntimeError("the lockstep run did not complete")
+            loop.append(float(plant["samples_per_second"]))
+        realtime = []
+        for tau in (1e-3, 4e-3):
+            st = harness.run_realtime(params, 3.0, overrides={"sample_period": tau}, log_dir=tmp)
+            realtime.append((tau, next(v for k, v in st.items() if k.startswith("controller:"))))
+    best_raw, best_loop = max(raw), max(loop)
+    lines = [
+        f"Machine: {machine_line()}; rclpy {_rclpy_version()} + Fast DDS, EventsExecutor driven by spin_once, "
+        "reliable QoS, ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST. Shared 2-core VM: other jobs run at the same "
+        "time, so the rates vary from run to run by a factor up to ~2; both rates of a row are measured "
+        "back to back.",
+        "",
+        f"Lockstep: plant + controller + monitor as three processes (sim mode, point A, {duration:g} s "
+        f"simulated = {int(duration / 2e-3) + 1} samples; the plant's samples/s over steady-clock time from "
+        "sample 0 to the last sample; the monitor saw every sample). Raw: one process publishes a "
+        "Float64MultiArray, an echo process answers it, 3000 round trips (the floor of one lockstep step).",
+        "",
+        "| run | lockstep [samples/s] | raw round trips [1/s] | lockstep / raw |",
+        "|---|---|---|---|",
+    ]
+    for i, (lr, rr) in enumerate(zip(loop, raw), 1):
+        lines.append(f"| {i} | {lr:.0f} | {rr:.0f} | {100 * lr / rr:.0f} % |")
+    lines += [f"| median | {statistics.median(loop):.0f} | {statistics.median(raw):.0f} | "
+              f"{100 * statistics.median(loop) / statistics.median(raw):.0f} % |",
+              f"| best | {best_loop:.0f} | {best_raw:.0f} | {100 * best_loop / best_raw:.0f} % |",
+              "",
+              "Realtime mode (plant + controller + monitor, 3 s wall after the first command; the controller's "
+              "wall-clock timer at tau; late = period > 1.5 tau; stale = the state used was older than tau):",
+              "",
+              "| tau [ms] | ticks | period mean [ms] | p99 [ms] | max [ms] | late ticks | missed ticks | "
+              "stale states |",
+              "|---|---|---|---|---|---|---|---|"]
+    for tau, c in realtime:
+        def ms(key: str) -> str:
+            value = c.get(key)
+            return "-" if value is None else f"{1e3 * float(value):.3f}"
+        lines.append(f"| {tau * 1e3:g} | {c.get('ticks')} | {ms('period_mean')} | {ms('period_p99')} | "
+                     f"{ms('period_max')} | {c.get('late_ticks')} | {c.get('missed_ticks')} | "
+                     f"{c.get('stale_states')} |")
+    return "\n".join(lines)
+
+
+def _rclpy_version() -> str:
+    try:
+        from importlib.metadata import version
+        return version("ros-jazzy-rclpy")
+    except Exception:
+        return "?"
+
+
+BENCHMARKS = {"sim": (bench_sim, "Exact simulator vs solve_ivp with events (`sdfric bench sim`)"),
+              "ros": (bench_ros, "ROS 2 node loop: lockstep rate vs raw rclpy, realtime jitter (`sdfric bench ros`)")}
 
 
 def run(args: argparse.Namespace) -> int:

@@ -201,6 +201,11 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return bench.run(args)
 
 
+def cmd_loop(args: argparse.Namespace) -> int:
+    from sdfric_ros import harness
+    return harness.loop_main(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog=PROG, description="Digital position control with viscous damping and Coulomb "
                                             "friction: stability analysis and exact simulation (SI units).")
@@ -237,8 +242,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_simulate)
 
+    p = sub.add_parser("loop", help="plant, controller, monitor as ROS 2 processes (sim mode): monitor vs theory")
+    p.add_argument("--point", metavar="NAME", help="Table 2 point: config/point_NAME.yaml (default: sdfric.yaml)")
+    p.add_argument("--params-file", metavar="FILE", help="a ROS 2 params file instead")
+    p.add_argument("--duration", type=_real("duration", low=0.0, low_open=True), default=2.0,
+                   help="simulated time [s]")
+    p.add_argument("--timeout", type=_real("timeout", low=0.0, low_open=True), default=120.0, help="wall [s]")
+    p.add_argument("--log-dir", metavar="DIR", help="keep the nodes' logs here")
+    p.set_defaults(func=cmd_loop)
+
     p = sub.add_parser("bench", help="benchmarks; write their tables into BENCHMARKS.md")
-    p.add_argument("what", choices=("sim",), help="sim: exact simulator vs solve_ivp with events")
+    p.add_argument("what", choices=("sim", "ros"),
+                   help="sim: exact simulator vs solve_ivp with events; ros: the node loop vs raw rclpy")
     p.add_argument("--markdown", metavar="FILE", help="replace this benchmark's section in FILE")
     p.add_argument("--repeat", type=int, default=3)
     p.set_defaults(func=cmd_bench)

@@ -306,6 +306,113 @@ def run_loop(params_files: Sequence[str | Path], duration: float, *, overrides: 
         domain.release()
 
 
+def run_realtime(params_files: Sequence[str | Path], seconds: float, *, overrides: dict | None = None,
+                 log_dir: str | Path, nodes: Sequence[str] = ("plant", "controller", "monitor"),
+                 timeout: float = 60.0) -> dict[str, dict]:
+    """The nodes in realtime mode for ``seconds`` of wall time after the first command; last statuses."""
+    log_dir = Path(log_dir)
+    log_dir.mkdir(parents=True, exist_ok=True)
+    procs: list[Proc] = []
+    with allocate_domain() as domain:
+        collector = Collector(domain.id, states=False)
+        try:
+            env = ros_env(domain.id)
+            over = {"time_mode": "realtime", **(overrides or {})}
+            for name in nodes:
+                procs.append(start(name, node_command(name, params_files, over), env, log_dir))
+
+            def commands() -> int:
+                c = next((v for k, v in collector.status.items() if k.startswith("controller:")), {})
+                return int(c.get("commands") or 0)
+
+            if not collector.spin_until(lambda: commands() > 0, timeout, procs):
+                raise RuntimeError("realtime loop did not start: " + " | ".join(p.output()[-300:] for p in procs))
+            t_end = time.monotonic() + seconds
+            collector.spin_until(lambda: time.monotonic() >= t_end, seconds + 5, procs)
+            for p in procs:
+                p.terminate()
+            collector.spin_until(lambda: False, 0.1)  # the last statuses published on shutdown
+            return dict(collector.status)
+        finally:
+            for p in procs:
+                if p.popen.poll() is None:
+                    p.popen.kill()
+                    p.popen.wait()
+            collector.close()
+
+
+# --- sdfric loop -------------------------------------------------------------------------------------
+
+def params_file_for(point: str | None, params_file: str | None = None) -> Path:
+    """``--params-file`` wins; else ``config/point_<P>.yaml`` for a point; else ``config/sdfric.yaml``."""
+    from sdfric_ros.config import ConfigError, package_config_dir
+    if params_file:
+        return Path(params_file)
+    path = package_config_dir() / (f"point_{point}.yaml" if point else "sdfric.yaml")
+    if not path.is_file():
+        raise ConfigError(f"point = {point!r} has no params file {str(path)!r}: allowed A, B, C, D, E, F")
+    return path
+
+
+def _g(value: object) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    return str(value)
+
+
+def loop_report(run: LoopRun, params_file: Path, duration: float) -> str:
+    """The monitor's final verdict next to the theory (and the lockstep vs the offline simulation)."""
+    import numpy as np
+
+    from sdfric_ros.config import load_config
+    from sdfric_ros.simulator import simulate
+    config = load_config(params_file)
+    point = next(iter(config.points.values()))
+    sim = simulate(config.disk, config.control(point), config.initial, duration)
+    x = np.asarray(run.samples.x)
+    n = min(x.size, sim.n_samples)
+    dx = float(np.max(np.abs(x[:n] - sim.x[:n]))) if n else float("nan")
+    m = run.monitor
+    rate = x.size / run.wall_seconds if run.wall_seconds > 0 else float("nan")
+    rows = [("envelope", m.get("envelope"), m.get("theory_envelope")),
+            ("r (half-cycle ratio)", m.get("r"), m.get("theory_r")),
+            ("c (decrement) [rad]", m.get("c"), m.get("theory_c")),
+            ("Delta = fC/kp [rad]", m.get("delta"), m.get("theory_delta")),
+            ("fC ~ kp Delta [N m]", m.get("fc_identified"), config.disk.coulomb_friction),
+            ("limit cycle / x0_cr [rad]", m.get("limit_cycle_amplitude"), m.get("theory_x0_cr")),
+            ("time to rest [s] (theory: offline sim)", m.get("t_rest"), sim.t_rest)]
+    lines = [f"sdfric loop: {params_file} (tau = {point.sample_period:g} s, kp = {point.kp:g} N m/rad), "
+             f"{duration:g} s simulated: {x.size} samples in {run.wall_seconds:.3g} s wall ({rate:.0f} samples/s), "
+             "plant + controller + monitor as separate processes",
+             f"lockstep vs offline simulate(): {n} samples compared, max |dx| = {dx:.3g} rad",
+             "", f"{'':28s}{'monitor (observed)':>20s}{'theory':>14s}"]
+    lines += [f"{name:28s}{_g(obs):>20s}{_g(th):>14s}" for name, obs, th in rows]
+    lines += ["", "theory verdicts: frictionless " + ("stable" if m.get("theory_frictionless_stable") else "unstable")
+              + ", describing function " + ("stable" if m.get("theory_df_stable") else "unstable")
+              + ", Eq. 24 " + ("stable" if m.get("theory_coulomb_stable") else "unstable")
+              + f" (rho = {_g(m.get('theory_rho'))})",
+              f"monitor: {m.get('message', 'no status received')}; agree = {_g(m.get('agree'))}"]
+    return "\n".join(lines)
+
+
+def loop_main(args) -> int:
+    """``sdfric loop``: the three nodes in sim mode; print the monitor's final verdict next to the theory."""
+    import tempfile
+    params_file = params_file_for(args.point, args.params_file)
+    with tempfile.TemporaryDirectory(prefix="sdfric_loop_") as tmp:
+        run = run_loop([params_file], args.duration, log_dir=args.log_dir or tmp, timeout=args.timeout)
+        if not run.completed:
+            tail = " | ".join(line for out in run.outputs.values() for line in out.splitlines()[-2:])
+            raise RuntimeError(f"the loop did not complete within {args.timeout:g} s "
+                               f"({len(run.samples.x)} samples): {tail}")
+    print(loop_report(run, params_file, args.duration))
+    return 0
+
+
 # --- raw rclpy request-response (the benchmark's reference) -----------------------------------------
 
 def echo_main() -> int:
