@@ -1,0 +1,220 @@
+"""Pure logic of the nodes (sdfric_ros.loop, sdfric_ros.node_params) and the YAML files -- no ROS graph."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import yaml
+
+from sdfric_ros.config import load_config
+from sdfric_ros.envelope import estimate_envelope
+from sdfric_ros.loop import (ControllerLogic, DropCounter, Dropped, MonitorLogic, PeriodStats, PlantModel,
+                             check_command, pick_joint, stamp_ns, theory)
+from sdfric_ros.node_params import CONTROLLER, MONITOR, PLANT, SPECS, validate
+from sdfric_ros.parameters import ControlParameters, DiskParameters, InitialState
+from sdfric_ros.simulator import simulate
+
+from conftest import CONFIG
+
+DISK = DiskParameters(7.58e-5, 1e-4, 1.05e-2)
+
+
+def test_core_modules_do_not_import_rclpy():
+    code = ("import sys, sdfric_ros.loop, sdfric_ros.node_params, sdfric_ros.harness, sdfric_ros.nodes, "
+            "sdfric_ros.analysis, sdfric_ros.envelope, sdfric_ros.simulator; "
+            "print('rclpy' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+@pytest.mark.parametrize("args, kind", [
+    (([], [], [], []), "empty"),
+    ((["disk_joint"], [], [], []), "empty"),
+    ((["a", "disk_joint"], [1.0], [], []), "length_mismatch"),
+    ((["disk_joint"], [1.0], [1.0, 2.0], []), "length_mismatch"),
+    ((["disk_joint"], [1.0], [], [1.0, 2.0]), "length_mismatch"),
+    ((["a", "b"], [1.0, 2.0], [], []), "missing_joint"),
+    ((["disk_joint"], [math.nan], [], []), "non_finite"),
+    ((["disk_joint"], [1.0], [math.inf], []), "non_finite"),
+    ((["disk_joint"], [1.0], [0.0], [-math.inf]), "non_finite"),
+])
+def test_pick_joint_drops_each_bad_kind(args, kind):
+    with pytest.raises(Dropped) as info:
+        pick_joint(*args, "disk_joint")
+    assert info.value.kind == kind
+
+
+def test_pick_joint_from_multi_joint_state():
+    assert pick_joint(["x", "disk_joint", "y"], [1.0, 2.0, 3.0], [4.0, 5.0, 6.0], [], "disk_joint") == (2.0, 5.0, None)
+    # a NaN in another joint does not matter
+    assert pick_joint(["x", "disk_joint"], [math.nan, 2.0], [], [], "disk_joint")[0] == 2.0
+
+
+@pytest.mark.parametrize("data, kind", [([], "empty"), ([1.0, 2.0], "length_mismatch"), ([math.nan], "non_finite"),
+                                        ([math.inf], "non_finite")])
+def test_check_command(data, kind):
+    with pytest.raises(Dropped) as info:
+        check_command(data)
+    assert info.value.kind == kind
+    assert check_command([0.25]) == 0.25
+
+
+def test_drop_counter_reports_every_kind():
+    c = DropCounter()
+    c.add("non_finite")
+    c.add("non_finite")
+    items = dict(c.items())
+    assert items == {"dropped_empty": "0", "dropped_missing_joint": "0", "dropped_length_mismatch": "0",
+                     "dropped_non_finite": "2"} and c.total == 2
+
+
+@pytest.mark.parametrize("point", ["A", "B", "D"])
+def test_plant_model_steps_reproduce_simulate_exactly(point):
+    config = load_config()
+    control = config.control(config.point(point))
+    ref = simulate(config.disk, control, config.initial, 1.0, stop_at_rest=False)
+    plant = PlantModel(config.disk, config.initial, control.sample_period)
+    logic = ControllerLogic(control)
+    xs = []
+    for j in range(ref.n_samples):
+        xs.append(plant.x)
+        u = logic.sim_tick(stamp_ns(plant.t), plant.x)
+        assert u is not None
+        plant.step(u)
+    assert np.array_equal(np.array(xs), ref.x)
+    assert logic.off_grid == 0
+
+
+def test_plant_realtime_advance_is_exact_over_any_split():
+    a, b = PlantModel(DISK, InitialState(0.4), 1e-3), PlantModel(DISK, InitialState(0.4), 1e-3)
+    a.hold(-0.2)
+    b.hold(-0.2)
+    a.advance_to(0.05)
+    for t in np.linspace(0.0, 0.05, 37)[1:]:
+        b.advance_to(float(t))
+    assert a.x == pytest.approx(b.x, abs=1e-12) and a.v == pytest.approx(b.v, abs=1e-9)
+    a.advance_to(0.01)  # time never goes back
+    assert a.t == 0.05
+
+
+def test_controller_answers_each_stamp_once_and_counts_off_grid():
+    logic = ControllerLogic(ControlParameters(2e-3, 0.5, 0.1, max_effort=0.1))
+    assert logic.sim_tick(0, 0.4) == pytest.approx(-0.1)  # clamped
+    assert logic.sim_tick(0, 0.4) is None  # re-sent state: no second command
+    assert logic.sim_tick(2_000_000, 0.2) == pytest.approx(-0.05)
+    assert logic.off_grid == 0
+    logic.sim_tick(5_000_000, 0.2)
+    assert logic.off_grid == 1
+    logic.sim_tick(0, 0.4)  # the plant restarted
+    assert logic.time_jumps == 1
+
+
+def test_period_stats():
+    s = PeriodStats(1e-3)
+    for t in [0.0, 1e-3, 2e-3, 5e-3, 6e-3]:
+        s.tick(t)
+    summary = s.summary()
+    assert s.late == 1 and s.missed == 2
+    assert summary["period_max"] == pytest.approx(3e-3) and summary["period_mean"] == pytest.approx(1.5e-3)
+
+
+@pytest.mark.parametrize("point, expected", [("A", "concave"), ("D", "linear"), ("F", "convex"), ("B", "growing")])
+def test_monitor_logic_on_stamps_matches_batch_estimate_and_theory(point, expected):
+    config = load_config()
+    control = config.control(config.point(point))
+    run = simulate(config.disk, control, config.initial, 2.0)
+    mon = MonitorLogic(config.disk, control, 0.4, 32.4593)
+    for t, x in zip(run.t, run.x):
+        mon.update(stamp_ns(float(t)) + 17_000_000_000, float(x))  # absolute stamps: only differences count
+        mon.update(stamp_ns(float(t)) + 17_000_000_000, float(x))  # a re-sent sample is ignored
+    report, agree = mon.report()
+    batch = estimate_envelope(run.t, run.x)
+    assert report["envelope"] == batch.envelope == expected
+    assert report["r"] == pytest.approx(batch.r, rel=1e-9)
+    assert report["theory_envelope"] == expected and agree is True
+    assert report["repeated_stamps"] == run.n_samples
+
+
+def test_monitor_identifies_friction_at_A():
+    config = load_config()
+    control = config.control(config.point("A"))
+    run = simulate(config.disk, control, config.initial, 2.0)
+    mon = MonitorLogic(config.disk, control, 0.4, 32.4593)
+    for t, x in zip(run.t, run.x):
+        mon.update(stamp_ns(float(t)), float(x))
+    report, _ = mon.report()
+    assert report["fc_identified"] == pytest.approx(1.05e-2, rel=0.01)
+    assert report["limit_cycle_amplitude"] == pytest.approx(report["theory_x0_cr"], rel=0.01)
+    assert report["t_rest"] == pytest.approx(run.t_rest, abs=2e-3)
+
+
+def test_theory_keys_are_the_analytic_contract():
+    th = theory(DISK, ControlParameters(2e-3, 0.5), 0.4, 32.4593)
+    assert th.keys["coulomb_stable"] is True and th.keys["frictionless_stable"] is False
+    assert th.envelope == "concave"
+
+
+# --- parameter specs ------------------------------------------------------------------------------
+
+def test_every_default_is_valid_and_every_node_parameter_is_specified():
+    for name in set(PLANT) | set(CONTROLLER) | set(MONITOR):
+        assert validate(SPECS[name], SPECS[name].default) is None, name
+
+
+@pytest.mark.parametrize("name, value, words", [
+    ("kp", -0.1, ["kp", "out of range", "0 <= kp"]),
+    ("sample_period", 0.0, ["sample_period", "0 < sample_period"]),
+    ("inertia", math.inf, ["inertia", "not finite"]),
+    ("max_effort", 0.0, ["max_effort"]),
+    ("time_mode", "fast", ["time_mode", "sim, realtime"]),
+    ("kp", "abc", ["kp", "wrong type"]),
+    ("min_subscribers", 1.5, ["min_subscribers", "integer"]),
+    ("joint_name", " ", ["joint_name", "empty"]),
+])
+def test_validate_names_parameter_and_range(name, value, words):
+    reason = validate(SPECS[name], value)
+    assert reason is not None and "\n" not in reason
+    for w in words:
+        assert w in reason
+
+
+def test_max_effort_inf_is_allowed():
+    assert validate(SPECS["max_effort"], math.inf) is None
+
+
+# --- YAML files -------------------------------------------------------------------------------------
+
+def test_sdfric_yaml_holds_the_spec_defaults_point_A():
+    params = yaml.safe_load((CONFIG / "sdfric.yaml").read_text())["/**"]["ros__parameters"]
+    for name, value in params.items():
+        assert name in SPECS, name
+        assert value == SPECS[name].default, name
+    assert set(PLANT) | set(CONTROLLER) | set(MONITOR) <= set(params)
+
+
+@pytest.mark.parametrize("point", list("ABCDEF"))
+def test_point_files_match_table_2_and_load_in_the_cli_config(point):
+    paper = load_config()
+    cfg = load_config(CONFIG / f"point_{point}.yaml")
+    (p,) = cfg.points.values()
+    assert (p.sample_period, p.kp) == (paper.point(point).sample_period, paper.point(point).kp)
+    assert cfg.disk == paper.disk and cfg.initial == paper.initial
+    base = yaml.safe_load((CONFIG / "sdfric.yaml").read_text())["/**"]["ros__parameters"]
+    mine = yaml.safe_load((CONFIG / f"point_{point}.yaml").read_text())["/**"]["ros__parameters"]
+    assert {k: v for k, v in mine.items() if k not in ("sample_period", "kp")} == \
+        {k: v for k, v in base.items() if k not in ("sample_period", "kp")}
+
+
+def test_launch_file_compiles_and_names_the_three_executables():
+    import py_compile
+    from conftest import REPO
+    path = REPO / "launch" / "sdfric.launch.py"
+    py_compile.compile(str(path), doraise=True)
+    text = path.read_text()
+    for exe in ("plant", "controller", "monitor"):
+        assert f"executable=\"{exe}\"" in text or f"executable='{exe}'" in text
+    assert "use_sim_time" in text and "params_file" in text
