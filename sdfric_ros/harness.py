@@ -275,8 +275,15 @@ def run_loop(params_files: Sequence[str | Path], duration: float, *, overrides: 
         plant_over = {**common, "sim_duration": float(duration), "min_subscribers": 3 if collect_states else 2}
         collector = Collector(domain.id, joint=str(common.get("joint_name", "disk_joint")), states=collect_states)
         exes = executables or {}
-        for name, over in (("plant", plant_over), ("controller", common), ("monitor", common)):
+        for name, over in (("controller", common), ("monitor", common)):
             procs.append(start(name, node_command(name, params_files, over, exes.get(name)), env, log_dir))
+        # the plant last, once the collector sees the controller's command publisher (so it records
+        # every command from the first one) and both readers of /joint_states
+        node = collector.node
+        collector.spin_until(lambda: node.count_publishers("/effort_controller/commands") >= 1 and
+                             node.count_subscribers("/joint_states") >= 2, timeout, procs)
+        procs.insert(0, start("plant", node_command("plant", params_files, plant_over, exes.get("plant")), env,
+                              log_dir))
         expected: list[int] = []
 
         def done() -> bool:

@@ -15,7 +15,8 @@ wait for the next command; its arrival integrates [t_j, t_{j+1}) exactly with
 that torque and publishes sample j + 1 at once.  Nothing is timed, so the loop
 runs as fast as the middleware allows and reproduces ``simulate()`` sample for
 sample on any load.  Sample 0 is published only once ``min_subscribers``
-readers of /joint_states and one writer of commands are matched, and a waiting
+readers of /joint_states and one writer of commands have been matched for 0.2 s
+(a reader matched on our side may not have matched us yet), and a waiting
 state is re-published unchanged every ``resend_period`` (wall time) until its
 command comes, so a discovery race can neither lose a sample nor deadlock the
 loop (the controller never answers a stamp twice).  The watchdog: with no
@@ -72,7 +73,7 @@ class PlantNode(ParameterizedNode):
         self.waiting = False
         self._last_publish = self.steady.now()
         self._last_command = self.steady.now()
-        self._t_start = self._t_finish = None
+        self._t_start = self._t_finish = self._matched_since = None
         self.add_post_set_parameters_callback(self._on_parameters)
         self.pub_state = self.create_publisher(JointState, "/joint_states", RELIABLE)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE)
@@ -135,8 +136,14 @@ class PlantNode(ParameterizedNode):
     def _sim_watch(self) -> None:
         now = self.steady.now()
         if not self.started:
-            if self.pub_state.get_subscription_count() >= self.p("min_subscribers") and \
-                    self.sub_cmd.get_publisher_count() >= 1:
+            matched = self.pub_state.get_subscription_count() >= self.p("min_subscribers") and \
+                self.sub_cmd.get_publisher_count() >= 1
+            if not matched:
+                self._matched_since = None
+            elif self._matched_since is None:
+                self._matched_since = now
+            elif (now - self._matched_since).nanoseconds >= 200_000_000:
+                # matched for 0.2 s: the readers have matched us too (discovery is two-sided)
                 self.started = self.waiting = True
                 self._last_command = self._t_start = now
                 self._publish_state()

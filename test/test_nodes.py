@@ -1,0 +1,366 @@
+"""Integration: the nodes as separate processes on an isolated ROS domain (sdfric_ros.harness).
+
+No assertion depends on wall-clock speed except the functional requirement
+that SIGTERM/SIGINT end a node within 1 s.
+"""
+
+from __future__ import annotations
+
+import signal
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sdfric_ros import harness
+from sdfric_ros.config import load_config
+from sdfric_ros.loop import PlantModel, stamp_ns
+from sdfric_ros.simulator import simulate
+
+from conftest import CONFIG
+
+pytestmark = pytest.mark.timeout(240)
+
+
+def _status(collector: harness.Collector, prefix: str) -> dict:
+    return next((v for k, v in collector.status.items() if k.startswith(prefix)), {})
+
+
+def _lockstep_check(run: harness.LoopRun, point: str, duration: float) -> np.ndarray:
+    config = load_config(CONFIG / f"point_{point}.yaml")
+    (p,) = config.points.values()
+    ref = simulate(config.disk, config.control(p), config.initial, duration)
+    s = run.samples
+    assert run.completed, run.outputs
+    assert len(s.x) == ref.n_samples  # every sample from 0 on, none lost
+    assert s.stamps == [stamp_ns(j * p.sample_period) for j in range(ref.n_samples)]  # in order, no gap
+    dx = np.abs(np.asarray(s.x) - ref.x)
+    assert float(dx.max()) <= 1e-12
+    assert len(run.commands) == ref.n_samples  # exactly one command per sample, none stale
+    assert np.array_equal(np.array([c[0] for c in run.commands]), ref.u)
+    assert run.returncodes == {"plant": 0, "controller": 0, "monitor": 0}
+    return dx
+
+
+def test_lockstep_reproduces_offline_simulation_at_A_and_monitor_says_concave(tmp_path):
+    run = harness.run_loop([CONFIG / "point_A.yaml"], 4.2, log_dir=tmp_path)  # 2101 samples
+    dx = _lockstep_check(run, "A", 4.2)
+    assert dx.size >= 2000
+    mon = run.monitor
+    assert mon["envelope"] == "concave" and mon["theory_envelope"] == "concave" and mon["agree"] is True
+    assert mon["n_samples"] == dx.size and mon["theory_coulomb_stable"] is True
+    assert mon["fc_identified"] == pytest.approx(1.05e-2, rel=0.01)
+    plant = run.status["plant: disk_joint"]
+    assert plant["finished"] is True and plant["dropped_non_finite"] == 0
+    ctrl = run.status["controller: disk_joint"]
+    assert ctrl["stale_states"] == 0 and ctrl["missed_ticks"] == 0 and ctrl["off_grid_states"] == 0
+    assert ctrl["period_max"] == pytest.approx(2e-3, rel=1e-6)  # sim-time ticks: exactly tau
+
+
+def test_lockstep_reproduces_offline_simulation_at_unstable_B(tmp_path):
+    # rho > 1 and x0 > x0_cr: any lost or stale step would be amplified
+    run = harness.run_loop([CONFIG / "point_B.yaml"], 2.0, log_dir=tmp_path)
+    _lockstep_check(run, "B", 2.0)
+    assert run.monitor["envelope"] == "growing" and run.monitor["agree"] is True
+
+
+def test_monitor_says_linear_at_D(tmp_path):
+    run = harness.run_loop([CONFIG / "point_D.yaml"], 0.8, log_dir=tmp_path)
+    _lockstep_check(run, "D", 0.8)
+    assert run.monitor["envelope"] == "linear" and run.monitor["theory_envelope"] == "linear"
+    assert run.monitor["agree"] is True
+
+
+# --- parameters -----------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("exe, override, words", [
+    ("plant", "inertia:=-1.0", ["inertia", "0 < inertia"]),
+    ("plant", "time_mode:=fast", ["time_mode", "sim, realtime"]),
+    ("controller", "kp:=-0.5", ["kp", "0 <= kp <= 1e+06"]),
+    ("controller", "sample_period:=2", ["sample_period", "integer", "2.0"]),
+    ("monitor", "kp:=abc", ["kp", "wrong type"]),
+])
+def test_bad_parameter_at_start_is_one_line_and_exit_2(domain, tmp_path, exe, override, words):
+    # (rcl itself keeps the first type when a later source retypes a value: no params file for "abc")
+    files = [] if "abc" in override else [CONFIG / "sdfric.yaml"]
+    argv = harness.node_command(exe, files) + ["-p", override]
+    proc = harness.start(exe, argv, harness.ros_env(domain), tmp_path)
+    try:
+        assert proc.popen.wait(60) == 2
+    finally:
+        proc.terminate(signal.SIGKILL)
+    out = proc.output().strip()
+    assert "Traceback" not in out
+    assert len(out.splitlines()) == 1 and out.startswith(f"{exe}: error: parameter ")
+    for w in words:
+        assert w in out
+
+
+def test_bad_params_file_at_start_is_one_line(domain, tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("/**:\n  ros__parameters:\n    coulomb_friction: -0.01\n")
+    proc = harness.start("plant", harness.node_command("plant", [CONFIG / "sdfric.yaml", bad]),
+                         harness.ros_env(domain), tmp_path)
+    try:
+        assert proc.popen.wait(60) == 2
+    finally:
+        proc.terminate(signal.SIGKILL)
+    out = proc.output().strip()
+    assert out.splitlines() == [out] and "coulomb_friction" in out and "0 <= coulomb_friction" in out
+
+
+def _set_parameters(collector: harness.Collector, node: str, params: dict) -> list:
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+    client = collector.node.create_client(SetParameters, f"/{node}/set_parameters")
+    assert collector.spin_until(lambda: client.service_is_ready(), 30)
+    future = client.call_async(SetParameters.Request(
+        parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in params.items()]))
+    assert collector.spin_until(future.done, 30)
+    return future.result().results
+
+
+def test_runtime_parameter_changes_are_validated_with_a_reason(domain, tmp_path):
+    collector = harness.Collector(domain)
+    proc = harness.start("controller", harness.node_command("controller", [CONFIG / "sdfric.yaml"]),
+                         harness.ros_env(domain), tmp_path)
+    try:
+        (r,) = _set_parameters(collector, "controller", {"kp": -1.0})
+        assert not r.successful and "kp" in r.reason and "range" in r.reason
+        (r,) = _set_parameters(collector, "controller", {"sample_period": 1e-3})
+        assert not r.successful and "sample_period" in r.reason and "read-only" in r.reason
+        (r,) = _set_parameters(collector, "controller", {"kp": 0.7})
+        assert r.successful
+        assert collector.spin_until(lambda: _status(collector, "controller:").get("kp") == 0.7, 30)
+    finally:
+        proc.terminate()
+        collector.close()
+
+
+# --- robustness -----------------------------------------------------------------------------------
+
+BAD_STATES = {
+    "non_finite": (["disk_joint"], [float("nan")], [0.0], [0.0]),
+    "empty": ([], [], [], []),
+    "missing_joint": (["other_joint"], [0.1], [0.0], [0.0]),
+    "length_mismatch": (["disk_joint", "other_joint"], [0.1], [0.0, 0.0], [0.0, 0.0]),
+}
+BAD_COMMANDS = {"non_finite": [float("inf")], "empty": [], "length_mismatch": [1.0, 2.0]}
+
+
+def test_each_bad_message_kind_is_survived_and_counted(domain, tmp_path):
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    from sdfric_ros.nodes.common import RELIABLE
+    collector = harness.Collector(domain)
+    env = harness.ros_env(domain)
+    over = {"time_mode": "realtime"}
+    procs = [harness.start(n, harness.node_command(n, [CONFIG / "sdfric.yaml"], over), env, tmp_path)
+             for n in ("controller", "monitor")]
+    # a plant in realtime mode receives the bad commands; it publishes on another topic here
+    procs.append(harness.start("plant", harness.node_command("plant", [CONFIG / "sdfric.yaml"], over) +
+                               ["-r", "/joint_states:=/plant_states"], env, tmp_path))
+    try:
+        node = collector.node
+        pub_state = node.create_publisher(JointState, "/joint_states", RELIABLE)
+        pub_cmd = node.create_publisher(Float64MultiArray, "/effort_controller/commands", RELIABLE)
+        assert collector.spin_until(lambda: pub_state.get_subscription_count() >= 2 and
+                                    pub_cmd.get_subscription_count() >= 2, 60, procs)
+        # handshake: good messages until every reader has received one (writer-side matching is not enough)
+        good = JointState(name=["other_joint", "disk_joint"], position=[5.0, 0.2], velocity=[0.0, 0.0],
+                          effort=[0.0, 0.0])
+
+        def received() -> bool:
+            c, m, p = (_status(collector, s) for s in ("controller:", "monitor:", "plant:"))
+            return (c.get("commands") or 0) > 0 and (m.get("n_samples") or 0) > 0 and \
+                (p.get("commands") or 0) > 0 and (m.get("n_commands") or 0) > 0
+
+        deadline = time.monotonic() + 60
+        while not received():
+            good.header.stamp = node.get_clock().now().to_msg()
+            pub_state.publish(good)
+            pub_cmd.publish(Float64MultiArray(data=[0.0]))
+            collector.spin_until(received, 0.3, procs)
+            assert time.monotonic() < deadline, collector.status
+        for kind, (names, pos, vel, eff) in BAD_STATES.items():
+            for _ in range(3):
+                msg = JointState(name=names, position=pos, velocity=vel, effort=eff)
+                msg.header.stamp = node.get_clock().now().to_msg()
+                pub_state.publish(msg)
+        for kind, data in BAD_COMMANDS.items():
+            for _ in range(2):
+                pub_cmd.publish(Float64MultiArray(data=data))
+
+        def counted() -> bool:
+            c, m, p = (_status(collector, s) for s in ("controller:", "monitor:", "plant:"))
+            return all(c.get(f"dropped_{k}") == 3 and m.get(f"dropped_{k}") == 3 for k in BAD_STATES) and \
+                all(p.get(f"dropped_{k}") == 2 and m.get(f"dropped_command_{k}") == 2 for k in BAD_COMMANDS)
+
+        assert collector.spin_until(counted, 60, procs), {k: {n: v for n, v in st.items() if "dropped" in n}
+                                                          for k, st in collector.status.items()}
+        # still alive and working: a good state is answered with a command
+        n0 = len(collector.commands)
+        for _ in range(5):
+            good.header.stamp = node.get_clock().now().to_msg()
+            pub_state.publish(good)
+            collector.spin_until(lambda: False, 0.05)
+        assert collector.spin_until(lambda: any(c == [pytest.approx(-0.1)] for c in collector.commands[n0:]), 30)
+        assert all(p.popen.poll() is None for p in procs)
+    finally:
+        for p in procs:
+            p.terminate()
+        collector.close()
+    assert all(p.popen.returncode == 0 for p in procs), [p.output()[-500:] for p in procs]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_signal_stops_each_node_within_one_second(domain, tmp_path, sig):
+    collector = harness.Collector(domain, states=False)
+    env = harness.ros_env(domain)
+    procs = [harness.start(n, harness.node_command(n, [CONFIG / "sdfric.yaml"], {"min_subscribers": 2}), env,
+                           tmp_path) for n in ("plant", "controller", "monitor")]
+    try:
+        assert collector.spin_until(lambda: (_status(collector, "monitor:").get("n_samples") or 0) > 100, 60, procs)
+        for p in procs:  # one after the other, while the loop is running
+            seconds = p.terminate(sig)
+            assert seconds < 1.0, (p.name, seconds)
+            assert p.popen.returncode == 0, p.output()[-500:]
+            assert "Traceback" not in p.output()
+    finally:
+        for p in procs:
+            p.terminate(signal.SIGKILL)
+        collector.close()
+
+
+def test_watchdog_degrades_and_resumes_when_the_controller_is_killed_realtime(domain, tmp_path):
+    collector = harness.Collector(domain)
+    env = harness.ros_env(domain)
+    over = {"time_mode": "realtime", "command_timeout": 0.1}
+    plant = harness.start("plant", harness.node_command("plant", [CONFIG / "sdfric.yaml"], over), env, tmp_path)
+    ctrl = harness.start("controller", harness.node_command("controller", [CONFIG / "sdfric.yaml"], over), env,
+                         tmp_path)
+    try:
+        assert collector.spin_until(lambda: (_status(collector, "plant:").get("commands") or 0) > 50, 60)
+        assert _status(collector, "plant:")["watchdog"] == "ok"
+        ctrl.terminate(signal.SIGKILL)  # lost peer, no goodbye
+        assert collector.spin_until(lambda: _status(collector, "plant:").get("watchdog") == "timeout", 30)
+        st = _status(collector, "plant:")
+        assert st["torque"] == 0.0 and st["level"] == 2 and "watchdog" in st["message"]
+        n = len(collector.samples.effort)
+        assert collector.spin_until(lambda: len(collector.samples.effort) > n + 20, 30)
+        assert all(e == 0.0 for e in collector.samples.effort[n + 5:])  # the drive applies no torque
+        ctrl = harness.start("controller", harness.node_command("controller", [CONFIG / "sdfric.yaml"], over), env,
+                             tmp_path)
+        assert collector.spin_until(lambda: _status(collector, "plant:").get("watchdog") == "ok", 60)
+        m = len(collector.samples.effort)
+        assert collector.spin_until(lambda: len(collector.samples.effort) > m + 20, 30)
+        assert collector.samples.effort[-1] != 0.0
+    finally:
+        for p in (plant, ctrl):
+            p.terminate()
+        collector.close()
+
+
+def test_lockstep_pauses_without_controller_and_continues_exactly(domain, tmp_path):
+    """Sim mode: kill the controller mid-run; the plant pauses (watchdog), a new controller resumes exactly."""
+    collector = harness.Collector(domain)
+    env = harness.ros_env(domain)
+    files = [CONFIG / "point_A.yaml"]
+    plant = harness.start("plant", harness.node_command("plant", files, {"min_subscribers": 2, "sim_duration": 3.0}),
+                          env, tmp_path)
+    ctrl = harness.start("controller", harness.node_command("controller", files), env, tmp_path)
+    try:
+        assert collector.spin_until(lambda: len(collector.samples.x) > 200, 60)
+        ctrl.terminate(signal.SIGKILL)
+        assert collector.spin_until(lambda: _status(collector, "plant:").get("watchdog") == "timeout", 30)
+        assert "paused" in _status(collector, "plant:")["message"]
+        paused_at = len(collector.samples.x)
+        assert paused_at < 1501
+        ctrl = harness.start("controller", harness.node_command("controller", files), env, tmp_path)
+        assert collector.spin_until(lambda: _status(collector, "plant:").get("finished") is True, 120)
+        assert collector.spin_until(lambda: len(collector.samples.x) == 1501, 10)
+    finally:
+        for p in (plant, ctrl):
+            p.terminate()
+        collector.close()
+    config = load_config(files[0])
+    ref = simulate(config.disk, config.control(config.point("point_A")), config.initial, 3.0)
+    assert np.max(np.abs(np.asarray(collector.samples.x) - ref.x)) <= 1e-12
+
+
+def test_reset_service_puts_the_disk_back(domain, tmp_path):
+    from std_srvs.srv import Trigger
+    collector = harness.Collector(domain)
+    env = harness.ros_env(domain)
+    procs = [harness.start(n, harness.node_command(n, [CONFIG / "sdfric.yaml"], {"min_subscribers": 2}), env,
+                           tmp_path) for n in ("plant", "controller")]
+    try:
+        assert collector.spin_until(lambda: len(collector.samples.x) > 1000, 60)  # past 2 s: at rest
+        client = collector.node.create_client(Trigger, "/plant/reset")
+        assert collector.spin_until(client.service_is_ready, 30)
+        future = client.call_async(Trigger.Request())
+        assert collector.spin_until(future.done, 30) and future.result().success
+        n = len(collector.samples.x)
+        assert collector.spin_until(lambda: 0.4 in collector.samples.x[n:], 30)
+    finally:
+        for p in procs:
+            p.terminate()
+        collector.close()
+
+
+# --- a stand-in driver with two joints replaces the plant --------------------------------------------
+
+def test_two_joint_stand_in_driver_replaces_the_plant(domain, tmp_path):
+    """A driver in this process publishes two joints and integrates disk_joint itself (not the plant node)."""
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    from sdfric_ros.nodes.common import RELIABLE
+    config = load_config(CONFIG / "point_A.yaml")
+    control = config.control(config.point("point_A"))
+    collector = harness.Collector(domain, states=False)
+    node = collector.node
+    env = harness.ros_env(domain)
+    procs = [harness.start(n, harness.node_command(n, [CONFIG / "point_A.yaml"]), env, tmp_path)
+             for n in ("controller", "monitor")]
+    disk = PlantModel(config.disk, config.initial, control.sample_period)
+    other = 1.5
+    pub = node.create_publisher(JointState, "/joint_states", RELIABLE)
+    xs: list[float] = []
+    n_samples = 1001
+
+    def publish() -> None:
+        msg = JointState(name=["wrist_joint", "disk_joint"], position=[other, disk.x], velocity=[0.0, disk.v],
+                         effort=[0.0, disk.applied])
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns(disk.t), 1_000_000_000)
+        pub.publish(msg)
+
+    def on_command(msg) -> None:
+        if len(xs) == disk.j:  # the command for the current sample
+            xs.append(disk.x)
+            if disk.j + 1 < n_samples:
+                disk.step(msg.data[0])
+                publish()
+
+    node.create_subscription(Float64MultiArray, "/effort_controller/commands", on_command, RELIABLE)
+    try:
+        assert collector.spin_until(lambda: pub.get_subscription_count() >= 2, 60, procs)
+        deadline = time.monotonic() + 120
+        publish()
+        while len(xs) < n_samples:
+            before = len(xs)
+            collector.spin_until(lambda: len(xs) > before, 0.2, procs)
+            if len(xs) == before:  # no answer within 0.2 s (discovery race): re-send, like the plant
+                publish()
+            assert time.monotonic() < deadline and all(p.popen.poll() is None for p in procs)
+        assert collector.spin_until(lambda: (_status(collector, "monitor:").get("n_samples") or 0) >= n_samples, 30)
+    finally:
+        for p in procs:
+            p.terminate()
+        collector.close()
+    ref = simulate(config.disk, control, config.initial, 2.0)
+    assert np.max(np.abs(np.asarray(xs) - ref.x)) <= 1e-12
+    mon = collector.status["monitor: disk_joint"]
+    assert mon["envelope"] == "concave" and mon["agree"] is True
