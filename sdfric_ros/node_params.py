@@ -92,8 +92,10 @@ _ALL = [
     # monitor only
     _f("velocity_amplitude", 32.4593, "describing-function velocity amplitude V [rad/s] (Table 1)", 0.0, 1e9,
        low_open=True),
-    _f("hysteresis", 1e-6, "envelope estimator: reversal hysteresis [rad] (above the sensor noise)", 0.0, 1e3),
-    _f("rest_time", 0.05, "envelope estimator: standstill this long counts as rest [s]", 0.0, 1e6, low_open=True),
+    _f("hysteresis", 1e-6, "envelope estimator: reversal hysteresis [rad] (above the sensor noise)", 0.0, 1e3,
+       read_only=True),
+    _f("rest_time", 0.05, "envelope estimator: standstill this long counts as rest [s]", 0.0, 1e6, low_open=True,
+       read_only=True),
 ]
 SPECS: dict[str, Spec] = {s.name: s for s in _ALL}
 
@@ -137,9 +139,3 @@ def validate(spec: Spec, value: object) -> str | None:
         return f"{spec.name} is empty: allowed {spec.allowed()}"
     return None
 
-
-def type_name(value: object) -> str:
-    """The YAML-ish type name of a value, for wrong-type messages."""
-    if isinstance(value, bool):
-        return "bool"
-    return {int: "integer", float: "double", str: "string"}.get(type(value), type(value).__name__)
