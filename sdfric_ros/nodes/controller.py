@@ -30,6 +30,7 @@ warned about -- never silently.
 from __future__ import annotations
 
 import sys
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
@@ -59,6 +60,7 @@ class ControllerNode(ParameterizedNode):
         self.published = 0
         self.no_reader = 0
         self.no_state = 0
+        self._matched = False  # sim mode: the command publisher has had a reader
         self.add_post_set_parameters_callback(self._on_parameters)
         self.pub_cmd = self.create_publisher(Float64MultiArray, "/effort_controller/commands", RELIABLE)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE)
@@ -80,7 +82,7 @@ class ControllerNode(ParameterizedNode):
     def _send(self, u: float) -> None:
         self.pub_cmd.publish(Float64MultiArray(data=[u]))
         self.published += 1
-        self.wall.tick(self.steady.now().nanoseconds * 1e-9)
+        self.wall.tick(time.monotonic())
 
     def _on_state(self, msg: JointState) -> None:
         try:
@@ -93,9 +95,11 @@ class ControllerNode(ParameterizedNode):
         self.latest = (stamp, x)
         if self.mode != "sim":
             return
-        if self.pub_cmd.get_subscription_count() == 0:
-            self.no_reader += 1  # not answered: the plant re-sends this state once we are matched
-            return
+        if not self._matched:
+            if self.pub_cmd.get_subscription_count() == 0:
+                self.no_reader += 1  # not answered: the plant re-sends this state once we are matched
+                return
+            self._matched = True
         u = self.logic.sim_tick(stamp, x)
         if u is not None:
             self.stats.tick(stamp * 1e-9)

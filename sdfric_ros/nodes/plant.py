@@ -38,7 +38,7 @@ import sys
 
 from rosgraph_msgs.msg import Clock as ClockMsg
 from rclpy.parameter import Parameter
-from rclpy.time import Time
+from builtin_interfaces.msg import Time as TimeMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
@@ -114,15 +114,15 @@ class PlantNode(ParameterizedNode):
         """Realtime mode: plant time [s] since start (stamps add the origin back)."""
         return (self.clock.now().nanoseconds - self.t_origin) * 1e-9
 
-    def _stamp(self, t: float) -> Time:
-        if self.mode == "sim":
-            return Time(nanoseconds=stamp_ns(t))
-        return Time(nanoseconds=self.t_origin + stamp_ns(t))
+    def _stamp(self, t: float) -> TimeMsg:
+        ns = stamp_ns(t) if self.mode == "sim" else self.t_origin + stamp_ns(t)
+        sec, nanosec = divmod(ns, 1_000_000_000)
+        return TimeMsg(sec=sec, nanosec=nanosec)
 
     # -- publishing -----------------------------------------------------------------------------
     def _publish_state(self, force_clock: bool = False) -> None:
         m = self.model
-        stamp = self._stamp(m.t).to_msg()
+        stamp = self._stamp(m.t)
         if self.mode == "sim" and (force_clock or m.t >= self._next_clock or self.last_sample == m.j):
             self.pub_clock.publish(ClockMsg(clock=stamp))
             self._next_clock = m.t + self.clock_period - 1e-12
