@@ -133,10 +133,12 @@ def bench_ros(repeat: int) -> str:
         lines.append(f"| {i} | {lr:.0f} | {rr:.0f} | {100 * lr / rr:.0f} % |")
     lines += [f"| median | {statistics.median(loop):.0f} | {statistics.median(raw):.0f} | "
               f"{100 * statistics.median(loop) / statistics.median(raw):.0f} % |",
-              f"| best | {best_loop:.0f} | {best_raw:.0f} | {100 * best_loop / best_raw:.0f} % |",
+              f"| best of each | {best_loop:.0f} | {best_raw:.0f} | {100 * best_loop / best_raw:.0f} % |",
               "",
-              "Realtime mode (plant + controller + monitor, 3 s wall after the first command; the controller's "
-              "wall-clock timer at tau; late = period > 1.5 tau; stale = the state used was older than tau):",
+              "Realtime mode (plant + controller + monitor; the controller's last status after 3 s of wall time "
+              "from its first command, counted from the controller's start; wall-clock timer at tau; plant "
+              "publish_period 0.5 ms; late = period > 1.5 tau; missed = ticks that should have happened in "
+              "late periods; stale = the state used was older than tau):",
               "",
               "| tau [ms] | ticks | period mean [ms] | p99 [ms] | max [ms] | late ticks | missed ticks | "
               "stale states |",

@@ -316,7 +316,10 @@ def run_loop(params_files: Sequence[str | Path], duration: float, *, overrides: 
 def run_realtime(params_files: Sequence[str | Path], seconds: float, *, overrides: dict | None = None,
                  log_dir: str | Path, nodes: Sequence[str] = ("plant", "controller", "monitor"),
                  timeout: float = 60.0) -> dict[str, dict]:
-    """The nodes in realtime mode for ``seconds`` of wall time after the first command; last statuses."""
+    """The nodes in realtime mode for ``seconds`` of wall time after the first command.
+
+    Returns the last status of every node received while all of them were running.
+    """
     log_dir = Path(log_dir)
     log_dir.mkdir(parents=True, exist_ok=True)
     procs: list[Proc] = []
@@ -336,10 +339,10 @@ def run_realtime(params_files: Sequence[str | Path], seconds: float, *, override
                 raise RuntimeError("realtime loop did not start: " + " | ".join(p.output()[-300:] for p in procs))
             t_end = time.monotonic() + seconds
             collector.spin_until(lambda: time.monotonic() >= t_end, seconds + 5, procs)
+            snapshot = dict(collector.status)  # before any node stops (a stopped plant makes states stale)
             for p in procs:
                 p.terminate()
-            collector.spin_until(lambda: False, 0.1)  # the last statuses published on shutdown
-            return dict(collector.status)
+            return snapshot
         finally:
             for p in procs:
                 if p.popen.poll() is None:
