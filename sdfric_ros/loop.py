@@ -52,10 +52,11 @@ def pick_joint(names: Sequence[str], position: Sequence[float], velocity: Sequen
 
     >>> pick_joint(["a", "disk_joint"], [1.0, 2.0], [], [0.1, 0.2], "disk_joint")
     (2.0, None, 0.2)
-    >>> pick_joint(["a"], [1.0], [], [], "disk_joint")
-    Traceback (most recent call last):
-    ...
-    sdfric_ros.loop.Dropped: JointState has no joint 'disk_joint' (names: a)
+    >>> try:
+    ...     pick_joint(["a"], [1.0], [], [], "disk_joint")
+    ... except Dropped as exc:
+    ...     print(exc.kind, "-", exc)
+    missing_joint - JointState has no joint 'disk_joint' (names: a)
     """
     if len(names) == 0 or len(position) == 0:
         raise Dropped("empty", "JointState with empty name or position array")
@@ -122,7 +123,7 @@ class PlantModel:
     >>> plant = PlantModel(disk, init, 2e-3)
     >>> for _ in range(100):
     ...     plant.step(ctrl.command(plant.x))
-    >>> plant.x == simulate(disk, ctrl, init, 0.2).x[-1]
+    >>> bool(plant.x == simulate(disk, ctrl, init, 0.2).x[-1])
     True
     """
 

@@ -218,3 +218,13 @@ def test_launch_file_compiles_and_names_the_three_executables():
     for exe in ("plant", "controller", "monitor"):
         assert f"executable=\"{exe}\"" in text or f"executable='{exe}'" in text
     assert "use_sim_time" in text and "params_file" in text
+
+
+def test_doctests_of_the_node_logic():
+    import doctest
+
+    import sdfric_ros.loop
+    import sdfric_ros.node_params
+    for module in (sdfric_ros.loop, sdfric_ros.node_params):
+        result = doctest.testmod(module)
+        assert result.failed == 0 and result.attempted > 0, module.__name__

@@ -72,6 +72,21 @@ def test_monitor_says_linear_at_D(tmp_path):
     assert run.monitor["agree"] is True
 
 
+def test_sdfric_loop_prints_the_verdict_next_to_the_theory():
+    import subprocess
+    import sys
+    out = subprocess.run([sys.executable, "-m", "sdfric_ros", "loop", "--point", "D", "--duration", "0.5"],
+                         capture_output=True, text=True, timeout=180)
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.splitlines()
+    assert "max |dx| = 0 rad" in lines[1]
+    envelope = next(line for line in lines if line.startswith("envelope"))
+    assert envelope.split()[1:] == ["linear", "linear"]
+    assert "agree = yes" in lines[-1]
+    bad = subprocess.run([sys.executable, "-m", "sdfric_ros", "loop", "--point", "Z"], capture_output=True, text=True)
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "point" in bad.stderr
+
+
 # --- parameters -----------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("exe, override, words", [
@@ -97,9 +112,13 @@ def test_bad_parameter_at_start_is_one_line_and_exit_2(domain, tmp_path, exe, ov
         assert w in out
 
 
-def test_bad_params_file_at_start_is_one_line(domain, tmp_path):
+@pytest.mark.parametrize("text, words", [
+    ("/**:\n  ros__parameters:\n    coulomb_friction: -0.01\n", ["coulomb_friction", "0 <= coulomb_friction"]),
+    ("/**:\n  ros__parameters:\n    kp: [1,\n", ["bad.yaml", "not valid YAML"]),
+])
+def test_bad_params_file_at_start_is_one_line(domain, tmp_path, text, words):
     bad = tmp_path / "bad.yaml"
-    bad.write_text("/**:\n  ros__parameters:\n    coulomb_friction: -0.01\n")
+    bad.write_text(text)
     proc = harness.start("plant", harness.node_command("plant", [CONFIG / "sdfric.yaml", bad]),
                          harness.ros_env(domain), tmp_path)
     try:
@@ -107,7 +126,9 @@ def test_bad_params_file_at_start_is_one_line(domain, tmp_path):
     finally:
         proc.terminate(signal.SIGKILL)
     out = proc.output().strip()
-    assert out.splitlines() == [out] and "coulomb_friction" in out and "0 <= coulomb_friction" in out
+    assert out.splitlines() == [out] and out.startswith("plant: error: ")
+    for w in words:
+        assert w in out
 
 
 def _set_parameters(collector: harness.Collector, node: str, params: dict) -> list:

@@ -137,6 +137,18 @@ def make_executor(context=None):
     return SingleThreadedExecutor(context=context)
 
 
+def check_params_files(argv: Sequence[str]) -> None:
+    """A missing or malformed ``--params-file`` is a one-line StartupError (before rcl logs its own)."""
+    from sdfric_ros.config import read_yaml
+    from sdfric_ros.parameters import ParameterError
+    for flag, value in zip(argv, argv[1:]):
+        if flag == "--params-file":
+            try:
+                read_yaml(value)
+            except ParameterError as exc:
+                raise StartupError(str(exc)) from None
+
+
 def _terminate(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
@@ -147,9 +159,10 @@ def main_for(prog: str, factory: Callable[[], Node], args: Sequence[str] | None 
     signal.signal(signal.SIGINT, _terminate)
     node = None
     code = 0
+    argv = sys.argv if args is None else list(args)
     try:
-        rclpy.init(args=sys.argv if args is None else list(args),
-                   signal_handler_options=SignalHandlerOptions.NO)
+        check_params_files(argv)
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
         node = factory()
         executor = make_executor()
         executor.add_node(node)
