@@ -399,8 +399,8 @@ def loop_report(run: LoopRun, params_file: Path, duration: float) -> str:
              f"{duration:g} s simulated: {x.size} samples in {run.wall_seconds:.3g} s wall ({rate:.0f} samples/s), "
              "plant + controller + monitor as separate processes",
              f"lockstep vs offline simulate(): {n} samples compared, max |dx| = {dx:.3g} rad",
-             "", f"{'':28s}{'monitor (observed)':>20s}{'theory':>14s}"]
-    lines += [f"{name:28s}{_g(obs):>20s}{_g(th):>14s}" for name, obs, th in rows]
+             "", f"{'':40s}{'monitor (observed)':>20s}{'theory':>14s}"]
+    lines += [f"{name:40s}{_g(obs):>20s}{_g(th):>14s}" for name, obs, th in rows]
     lines += ["", "theory verdicts: frictionless " + ("stable" if m.get("theory_frictionless_stable") else "unstable")
               + ", describing function " + ("stable" if m.get("theory_df_stable") else "unstable")
               + ", Eq. 24 " + ("stable" if m.get("theory_coulomb_stable") else "unstable")
