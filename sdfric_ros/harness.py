@@ -122,6 +122,7 @@ class Proc:
 
 
 def start(name: str, argv: list[str], env: dict, log_dir: Path) -> Proc:
+    """Start one process; stdout and stderr go to ``<log_dir>/<name>.log``."""
     log = Path(log_dir) / f"{name}.log"
     fh = open(log, "wb")
     popen = subprocess.Popen(argv, env=env, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
@@ -164,7 +165,6 @@ class Collector:
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64MultiArray
@@ -225,9 +225,6 @@ class Collector:
                 self.executor.spin_once(timeout_sec=0.05)
                 return condition()
         return False
-
-    def subscribers(self, topic: str) -> int:
-        return self.node.count_subscribers(topic)
 
     def close(self) -> None:
         self.executor.shutdown()

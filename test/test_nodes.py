@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import signal
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -312,23 +311,32 @@ def test_lockstep_pauses_without_controller_and_continues_exactly(domain, tmp_pa
 
 
 def test_reset_service_puts_the_disk_back(domain, tmp_path):
+    """Sim mode: ~/reset restarts the disk from the initial state at the next sample; then exact again."""
     from std_srvs.srv import Trigger
     collector = harness.Collector(domain)
     env = harness.ros_env(domain)
-    procs = [harness.start(n, harness.node_command(n, [CONFIG / "sdfric.yaml"], {"min_subscribers": 2}), env,
-                           tmp_path) for n in ("plant", "controller")]
+    files = [CONFIG / "point_A.yaml"]
+    over = {"min_subscribers": 2, "sim_duration": 10.0}  # 5001 samples: the reset comes long before the end
+    procs = [harness.start(n, harness.node_command(n, files, over), env, tmp_path) for n in ("plant", "controller")]
     try:
-        assert collector.spin_until(lambda: len(collector.samples.x) > 1000, 60)  # past 2 s: at rest
         client = collector.node.create_client(Trigger, "/plant/reset")
-        assert collector.spin_until(client.service_is_ready, 30)
+        assert collector.spin_until(lambda: len(collector.samples.x) > 20 and client.service_is_ready(), 60, procs)
         future = client.call_async(Trigger.Request())
-        assert collector.spin_until(future.done, 30) and future.result().success
-        n = len(collector.samples.x)
-        assert collector.spin_until(lambda: 0.4 in collector.samples.x[n:], 30)
+        assert collector.spin_until(future.done, 60) and future.result().success
+        assert collector.spin_until(lambda: _status(collector, "plant:").get("finished") is True and
+                                    len(collector.samples.x) == 5001, 120, procs)
+        assert _status(collector, "plant:")["resets"] == 1
     finally:
         for p in procs:
             p.terminate()
         collector.close()
+    x, v = np.asarray(collector.samples.x), np.asarray(collector.samples.v)
+    starts = [j for j in range(1, x.size) if x[j] == 0.4 and v[j] == 0.0]
+    assert len(starts) == 1
+    j = starts[0]
+    config = load_config(files[0])
+    ref = simulate(config.disk, config.control(config.point("point_A")), config.initial, 10.0)
+    assert np.array_equal(x[:j], ref.x[:j]) and np.array_equal(x[j:], ref.x[:x.size - j])
 
 
 # --- a stand-in driver with two joints replaces the plant --------------------------------------------

@@ -97,14 +97,7 @@ class ParameterizedNode(Node):
             reason = validate(spec, param.value)
             if reason is not None:
                 return SetParametersResult(successful=False, reason=reason)
-            reason = self.check_combination({**{n: self.p(n) for n in self._specs}, param.name: param.value})
-            if reason is not None:
-                return SetParametersResult(successful=False, reason=reason)
         return SetParametersResult(successful=True)
-
-    def check_combination(self, values: dict) -> str | None:
-        """Cross-parameter checks of a node (override); None if the combination is fine."""
-        return None
 
     def apply_sim_time(self) -> None:
         """time_mode sim: follow the plant's /clock (use_sim_time); realtime: the wall clock."""

@@ -47,7 +47,7 @@ from sdfric_ros.loop import DropCounter, Dropped, PlantModel, check_command, sta
 from sdfric_ros.node_params import PLANT
 from sdfric_ros.nodes.common import ERROR, OK, RELIABLE, WARN, ParameterizedNode, diagnostic_array, main_for, \
     status
-from sdfric_ros.parameters import DiskParameters, InitialState, ParameterError
+from sdfric_ros.parameters import DiskParameters, InitialState
 from diagnostic_msgs.msg import DiagnosticArray
 
 
@@ -67,6 +67,7 @@ class PlantNode(ParameterizedNode):
         self.resends = 0
         self.n_commands = 0
         self.reset_pending = False
+        self.resets = 0
         self.timed_out = False
         self.finished = False
         self.started = False
@@ -103,11 +104,8 @@ class PlantNode(ParameterizedNode):
 
     def _on_parameters(self, params: list) -> None:
         if self.mode == "realtime":
-            self.model.advance_to(self._now())
-        try:
-            self.model.disk = self._disk()
-        except ParameterError as exc:  # unreachable: validated before
-            self.get_logger().error(str(exc))
+            self.model.advance_to(self._now())  # the old disk up to now
+        self.model.disk = self._disk()  # values validated by the on-set callback
 
     # -- time ------------------------------------------------------------------------------------
     def _now(self) -> float:
@@ -177,6 +175,7 @@ class PlantNode(ParameterizedNode):
             return
         if self.reset_pending:
             self.reset_pending = False
+            self.resets += 1
             m.step(0.0)
             m.reset(self._initial())
         else:
@@ -197,6 +196,7 @@ class PlantNode(ParameterizedNode):
         m.advance_to(now)
         if self.reset_pending:
             self.reset_pending = False
+            self.resets += 1
             m.reset(self._initial())
         self._publish_state()
 
@@ -247,7 +247,7 @@ class PlantNode(ParameterizedNode):
             message += f"; {self.drops.total} bad commands dropped"
         values = [("time_mode", self.mode), ("t", m.t), ("sample", m.j), ("position", m.x), ("velocity", m.v),
                   ("torque", 0.0 if self.timed_out else m.u), ("watchdog", "timeout" if self.timed_out else "ok"),
-                  ("commands", self.n_commands), ("resends", self.resends),
+                  ("commands", self.n_commands), ("resends", self.resends), ("resets", self.resets),
                   ("unexpected_commands", self.unexpected_commands), ("reversals", m.n_reversals),
                   ("sticks", m.n_sticks), ("finished", self.finished), *self.drops.items()]
         if self.mode == "sim" and self._t_start is not None:
