@@ -64,6 +64,20 @@ def test_lockstep_reproduces_offline_simulation_at_unstable_B(tmp_path):
     assert run.monitor["envelope"] == "growing" and run.monitor["agree"] is True
 
 
+def test_lockstep_is_exact_under_cpu_load(tmp_path):
+    """Two busy processes compete for the 2 cores: slower, but the same trajectory (point E)."""
+    import subprocess
+    import sys
+    burners = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]
+    try:
+        run = harness.run_loop([CONFIG / "point_E.yaml"], 1.5, log_dir=tmp_path)
+    finally:
+        for b in burners:
+            b.kill()
+            b.wait()
+    _lockstep_check(run, "E", 1.5)
+
+
 def test_monitor_says_linear_at_D(tmp_path):
     run = harness.run_loop([CONFIG / "point_D.yaml"], 0.8, log_dir=tmp_path)
     _lockstep_check(run, "D", 0.8)
