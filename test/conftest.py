@@ -1,10 +1,28 @@
-"""Shared fixtures: the paper's disk and points from config/paper.yaml."""
+"""Shared fixtures: the paper's disk and points, an isolated ROS domain per test, the params files."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import pytest
 
 from sdfric_ros.config import load_config
+
+REPO = Path(__file__).resolve().parents[1]
+CONFIG = REPO / "config"
+
+
+@pytest.fixture
+def domain():
+    """A ROS_DOMAIN_ID in 10..39 held for this test only (file lock; see sdfric_ros.harness)."""
+    from sdfric_ros.harness import allocate_domain
+    with allocate_domain() as d:
+        yield d.id
+
+
+@pytest.fixture
+def base_params() -> Path:
+    return CONFIG / "sdfric.yaml"
 
 
 @pytest.fixture(scope="session")
