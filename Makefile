@@ -1,5 +1,6 @@
 # Two commands do all set-up on a fresh machine (Debian 12, Python 3.11, no ROS):
-#   make demo   run the main job (points table, exact simulation of point A, the report)
+#   make demo   run the main job: points table, exact simulation of point A, the three-node ROS loop
+#               at A with its bag recorded and analysed, the report
 #   make test   run the whole suite
 # Both create .venv if missing and install requirements.txt into it.
 
@@ -24,7 +25,9 @@ demo: $(STAMP)
 	@mkdir -p $(OUT)
 	$(VENV)/bin/sdfric points
 	$(VENV)/bin/sdfric simulate --point A --csv $(OUT)/point_A.csv
-	$(VENV)/bin/sdfric loop --point A
+	$(VENV)/bin/sdfric loop --point A --record $(OUT)/bags > $(OUT)/loop.txt || { cat $(OUT)/loop.txt; exit 1; }
+	@cat $(OUT)/loop.txt
+	$(VENV)/bin/sdfric analyze "$$(sed -n 's/^recorded: //p' $(OUT)/loop.txt)"
 	$(VENV)/bin/sdfric report --out $(OUT)/report
 	@echo "report: $(abspath $(OUT))/report/report.html (and report.md)"
 

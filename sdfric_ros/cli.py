@@ -279,6 +279,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="simulated time [s]")
     p.add_argument("--timeout", type=_real("timeout", low=0.0, low_open=True), default=120.0, help="wall [s]")
     p.add_argument("--log-dir", metavar="DIR", help="keep the nodes' logs here")
+    p.add_argument("--record", metavar="BAG_DIR", help="the monitor records the run into a new bag under BAG_DIR")
     p.set_defaults(func=cmd_loop)
 
     p = sub.add_parser("bench", help="benchmarks; write their tables into BENCHMARKS.md")

@@ -410,13 +410,21 @@ def loop_main(args) -> int:
     """``sdfric loop``: the three nodes in sim mode; print the monitor's final verdict next to the theory."""
     import tempfile
     params_file = params_file_for(args.point, args.params_file)
+    record = getattr(args, "record", None)
+    overrides = {"record": True, "bag_dir": str(Path(record).resolve())} if record else None
     with tempfile.TemporaryDirectory(prefix="sdfric_loop_") as tmp:
-        run = run_loop([params_file], args.duration, log_dir=args.log_dir or tmp, timeout=args.timeout)
+        run = run_loop([params_file], args.duration, overrides=overrides, log_dir=args.log_dir or tmp,
+                       timeout=args.timeout)
         if not run.completed:
             tail = " | ".join(line for out in run.outputs.values() for line in out.splitlines()[-2:])
             raise RuntimeError(f"the loop did not complete within {args.timeout:g} s "
                                f"({len(run.samples.x)} samples): {tail}")
     print(loop_report(run, params_file, args.duration))
+    if record:
+        bag = run.monitor.get("bag")
+        if not bag or run.monitor.get("bag_error"):
+            raise RuntimeError(f"the monitor did not record: {run.monitor.get('bag_error') or 'no bag reported'}")
+        print(f"recorded: {bag}")
     return 0
 
 

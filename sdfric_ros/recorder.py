@@ -192,6 +192,15 @@ class BagRecorder:
             writer.write(topic, data, now, info.get("source_timestamp") or now)
         return on_message
 
+    def record(self, topic: str, msg: object) -> bool:
+        """Write a message the node itself made (serialized here), e.g. a last status after spinning stopped."""
+        if self.writer is None or self.error is not None or topic not in self.received:
+            return False
+        from rclpy.serialization import serialize_message
+        now = self.node.get_clock().now().nanoseconds
+        self.received[topic] += 1
+        return self.writer.write(topic, serialize_message(msg), now, now)
+
     # -- errors and status ----------------------------------------------------------------------------
     def _writer_failed(self, exc: BagError) -> None:  # on the writer thread
         self._report(exc)

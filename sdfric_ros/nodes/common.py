@@ -117,13 +117,16 @@ def diagnostic_array(node: Node, statuses: list[DiagnosticStatus]) -> Diagnostic
     return msg
 
 
-def make_executor(context=None):
+def make_executor(context=None, kind: str | None = None):
     """The executor of every node: ``SDFRIC_EXECUTOR=events`` (default) or ``single``.
 
     Both are driven by ``spin_once(timeout_sec)`` (the wheel's EventsExecutor.spin()
     busy-loops and ignores signals; its MultiThreadedExecutor starves pub/sub).
+    A node may insist on one (``kind``): the wheel's EventsExecutor fails on raw
+    (serialized) subscriptions with "SystemError: null argument to internal
+    routine", so a recording monitor runs the SingleThreadedExecutor.
     """
-    kind = os.environ.get("SDFRIC_EXECUTOR", "events")
+    kind = kind or os.environ.get("SDFRIC_EXECUTOR", "events")
     if kind == "events":
         from rclpy.experimental import EventsExecutor
         return EventsExecutor(context=context)
@@ -157,7 +160,7 @@ def main_for(prog: str, factory: Callable[[], Node], args: Sequence[str] | None 
         check_params_files(argv)
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
         node = factory()
-        executor = make_executor()
+        executor = make_executor(kind=getattr(node, "executor_kind", None))
         executor.add_node(node)
         while rclpy.ok():
             executor.spin_once(timeout_sec=0.05)

@@ -15,9 +15,13 @@ x0_cr, the predicted envelope) and ``agree``.  The theory uses
 setpoint or the disk at run time recomputes the theory; a new setpoint also
 restarts the estimation.
 
-Bag recording: :meth:`MonitorNode._attach_recorder` is the seam (the recorder
-of ``sdfric_ros.bag`` attaches raw subscriptions to any Node; its parameters
-``record``, ``bag_dir``, ... are declared there).
+Bag recording (``record:=true``; ``bag_dir``, ``record_topics``, ``compression``,
+``chunk_size``, ``flush_period``): :class:`sdfric_ros.recorder.BagRecorder` adds raw
+subscriptions to this node and writes on its own thread, so it never changes
+what the monitor computes.  Every status also carries the loop parameters
+(``sample_period``, ``inertia``, ...), so ``sdfric analyze`` of the bag finds the
+theory without a config.  The final status, published at shutdown, is written
+into the bag directly (the executor no longer runs then) before the bag is closed.
 """
 
 from __future__ import annotations
@@ -33,6 +37,11 @@ from sdfric_ros.node_params import MONITOR
 from sdfric_ros.nodes.common import ERROR, OK, RELIABLE, RELIABLE_ALL, WARN, ParameterizedNode, diagnostic_array, main_for, \
     status
 from sdfric_ros.parameters import ControlParameters, DiskParameters
+from sdfric_ros.recorder import BagRecorder
+
+#: published with every status: what the theory was computed from (``sdfric analyze`` reads them back)
+LOOP_PARAMETERS = ("sample_period", "kp", "setpoint", "max_effort", "inertia", "viscous_damping",
+                   "coulomb_friction", "initial_position", "velocity_amplitude", "hysteresis", "rest_time")
 
 
 class MonitorNode(ParameterizedNode):
@@ -51,18 +60,12 @@ class MonitorNode(ParameterizedNode):
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE)
         self.create_subscription(JointState, "/joint_states", self._on_state, RELIABLE_ALL)
         self.create_subscription(Float64MultiArray, "/effort_controller/commands", self._on_command, RELIABLE_ALL)
-        self.recorder = None
-        self._attach_recorder()
+        self.recorder = BagRecorder.from_parameters(self)  # None unless record:=true
+        # raw subscriptions fail under this rclpy wheel's EventsExecutor (see make_executor)
+        self.executor_kind = "single" if self.recorder is not None else None
         self.create_timer(self.p("diagnostic_period"), self._publish_diagnostics, clock=self.steady)
         self.get_logger().info(f"monitor for '{self.joint}' ({self.mode} mode); theory: "
                                f"{self.logic.theory.envelope} envelope")
-
-    def _attach_recorder(self) -> None:
-        """Seam for bag recording (next issue): declare ``record``, ``bag_dir``, ... and attach a recorder here.
-
-        The recorder (``sdfric_ros.bag``) adds raw subscriptions to this node; it
-        must not change what the monitor computes.  ``close`` stops it.
-        """
 
     def _theory_inputs(self) -> tuple[DiskParameters, ControlParameters, float, float]:
         disk = DiskParameters(self.p("inertia"), self.p("viscous_damping"), self.p("coulomb_friction"))
@@ -93,7 +96,7 @@ class MonitorNode(ParameterizedNode):
             return
         self.logic.command(u)
 
-    def _publish_diagnostics(self) -> None:
+    def _publish_diagnostics(self) -> DiagnosticArray:
         values, agree = self.logic.report()
         env = values["envelope"]
         th = values["theory_envelope"]
@@ -108,13 +111,25 @@ class MonitorNode(ParameterizedNode):
         if self.drops.total or self.command_drops.total:
             level = max(level, WARN)
             message += f"; dropped {self.drops.total} states, {self.command_drops.total} commands"
-        items = [("joint", self.joint), ("kp", self.logic.control.kp), *values.items(), *self.drops.items(),
-                 *self.command_drops.items("dropped_command")]
-        self.pub_diag.publish(diagnostic_array(self, [status(f"monitor: {self.joint}", self.joint, level, message,
-                                                             items)]))
+        if self.recorder is not None:
+            rec = self.recorder.status()
+            if "bag_error" in rec:
+                level = max(level, ERROR)
+                message += f"; recording failed: {rec['bag_error']}"
+        # the parameters the theory used, so a recorded bag carries them (sdfric analyze reads these)
+        params = [("joint_name", self.joint), *((name, self.p(name)) for name in LOOP_PARAMETERS)]
+        items = [("joint", self.joint), *params, *values.items(), *self.drops.items(),
+                 *self.command_drops.items("dropped_command"),
+                 *(self.recorder.status().items() if self.recorder is not None else ())]
+        msg = diagnostic_array(self, [status(f"monitor: {self.joint}", self.joint, level, message, items)])
+        self.pub_diag.publish(msg)
+        return msg
 
     def close(self) -> None:
-        self._publish_diagnostics()
+        msg = self._publish_diagnostics()
+        if self.recorder is not None:
+            self.recorder.record("/diagnostics", msg)  # the spin loop has ended: write it ourselves
+            self.recorder.close()
 
 
 def main(args: list[str] | None = None) -> int:

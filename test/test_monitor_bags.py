@@ -1,0 +1,134 @@
+"""The monitor records the loop: bag = offline simulation, analyze = monitor, replay = analyze, kill safety.
+
+Nodes run as separate processes on an isolated domain (sdfric_ros.harness).
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sdfric_ros import harness
+from sdfric_ros.bag import decode_joint_state, read_bag
+from sdfric_ros.config import load_config
+from sdfric_ros.simulator import simulate
+
+from conftest import CONFIG
+
+pytestmark = pytest.mark.timeout(240)
+
+
+def _bag(bag_dir: Path) -> Path:
+    (bag,) = sorted(bag_dir.iterdir())
+    return bag
+
+
+def _analyze_json(bag: Path) -> dict:
+    proc = subprocess.run([sys.executable, "-m", "sdfric_ros", "analyze", str(bag), "--json"], capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout)
+
+
+def test_recorded_lockstep_equals_simulation_and_analyze_equals_monitor(tmp_path):
+    bag_dir = tmp_path / "bags"
+    run = harness.run_loop([CONFIG / "point_A.yaml"], 2.0, overrides={"record": True, "bag_dir": str(bag_dir)},
+                           log_dir=tmp_path / "logs")
+    assert run.completed, run.outputs
+    assert run.returncodes["monitor"] == 0  # SIGTERM: clean exit, bag finalized
+    bag = _bag(bag_dir)
+    contents = read_bag(bag)
+    assert not contents.truncated
+    states = [decode_joint_state(d) for _, d in contents.messages["/joint_states"]]
+    config = load_config(CONFIG / "point_A.yaml")
+    (p,) = config.points.values()
+    ref = simulate(config.disk, config.control(p), config.initial, 2.0)
+    x_by_stamp = {round(s.stamp / p.sample_period): s.position[s.name.index("disk_joint")] for s in states}
+    assert sorted(x_by_stamp) == list(range(ref.n_samples))  # every state published is in the bag
+    assert np.max(np.abs(np.array([x_by_stamp[j] for j in range(ref.n_samples)]) - ref.x)) <= 1e-12
+    counts = {topic: len(msgs) for topic, msgs in contents.messages.items()}
+    assert counts["/effort_controller/commands"] == len(run.commands) == ref.n_samples
+    assert counts["/joint_states"] >= ref.n_samples and counts["/diagnostics"] >= 1
+    # metadata.yaml counts match the MCAP
+    meta = contents.metadata
+    assert meta["message_count"] == sum(counts.values())
+    assert {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]} == counts
+    # sdfric analyze reads the loop parameters from the recorded diagnostics and gives the monitor's verdict
+    res = _analyze_json(bag)
+    mon = run.monitor
+    assert res["envelope"] == mon["envelope"] == "concave"
+    assert res["r"] == pytest.approx(mon["r"], rel=1e-12) and res["c"] == pytest.approx(mon["c"], rel=1e-12)
+    assert res["parameters_source"] == "diagnostics" and res["agrees"] is True
+
+
+def test_replayed_bag_gives_the_monitor_the_analyze_verdict(tmp_path):
+    # record point D, then replay its states and commands into a fresh monitor
+    bag_dir = tmp_path / "bags"
+    run = harness.run_loop([CONFIG / "point_D.yaml"], 1.0, overrides={"record": True, "bag_dir": str(bag_dir)},
+                           log_dir=tmp_path / "logs")
+    assert run.completed, run.outputs
+    bag = _bag(bag_dir)
+    expected = _analyze_json(bag)
+    with harness.allocate_domain() as domain:
+        env = harness.ros_env(domain.id)
+        collector = harness.Collector(domain.id, states=False)
+        monitor = harness.start("monitor", harness.node_command("monitor", [CONFIG / "point_D.yaml"],
+                                                                {"time_mode": "realtime"}), env, tmp_path)
+        replay = None
+        try:
+            collector.spin_until(lambda: collector.node.count_subscribers("/joint_states") >= 1, 60, [monitor])
+            replay = harness.start("replay", [sys.executable, "-m", "sdfric_ros.replay", str(bag), "--rate", "0",
+                                              "--topics", "/joint_states", "/effort_controller/commands",
+                                              "--wait-subscribers", "1"], env, tmp_path)
+            n = expected["sampling"]["n_samples"]
+
+            def seen() -> bool:
+                mon = next((v for k, v in collector.status.items() if k.startswith("monitor:")), {})
+                return mon.get("n_samples", 0) >= n
+            assert collector.spin_until(seen, 120, [monitor]), monitor.output() + replay.output()
+            mon = next(v for k, v in collector.status.items() if k.startswith("monitor:"))
+        finally:
+            for proc in (replay, monitor):
+                if proc is not None:
+                    proc.terminate()
+            collector.close()
+    assert mon["envelope"] == expected["envelope"] == "linear"
+    assert mon["r"] == pytest.approx(expected["r"], rel=1e-12)
+    assert mon["c"] == pytest.approx(expected["c"], rel=1e-12)
+
+
+def test_sigkill_of_recording_monitor_keeps_flushed_data(tmp_path):
+    bag_dir = tmp_path / "bags"
+    with harness.allocate_domain() as domain:
+        env = harness.ros_env(domain.id)
+        over = {"time_mode": "sim", "record": True, "bag_dir": str(bag_dir), "flush_period": 0.2}
+        mon = harness.start("monitor", harness.node_command("monitor", [CONFIG / "point_A.yaml"], over), env, tmp_path)
+        ctrl = harness.start("controller", harness.node_command("controller", [CONFIG / "point_A.yaml"], over),
+                             env, tmp_path)
+        plant = harness.start("plant", harness.node_command("plant", [CONFIG / "point_A.yaml"],
+                                                            {**over, "sim_duration": 1000.0, "min_subscribers": 2}),
+                              env, tmp_path)
+        try:
+            deadline = time.monotonic() + 60
+            while time.monotonic() < deadline and not (bag_dir.exists() and any(bag_dir.iterdir())):
+                time.sleep(0.1)
+            time.sleep(2.0)  # a few flush periods of a running loop
+            mon.popen.send_signal(signal.SIGKILL)
+            mon.popen.wait(10)
+        finally:
+            for proc in (plant, ctrl, mon):
+                proc.terminate()
+    bag = _bag(bag_dir)
+    contents = read_bag(bag)
+    assert len(contents.messages["/joint_states"]) > 100  # the flushed chunks survived the kill
+    proc = subprocess.run([sys.executable, "-m", "sdfric_ros", "analyze", str(bag)], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "TRUNCATED" in proc.stdout and "Traceback" not in proc.stderr
