@@ -269,7 +269,13 @@ def run_loop(params_files: Sequence[str | Path], duration: float, *, overrides: 
     try:
         env = ros_env(domain.id)
         common = {"time_mode": "sim", **(overrides or {})}
-        plant_over = {**common, "sim_duration": float(duration), "min_subscribers": 3 if collect_states else 2}
+        # a recording monitor reads /joint_states twice (its estimator and its recorder's raw subscription):
+        # the plant must wait for that reader too, or the collector may not be matched yet at sample 0
+        recorder_reads = int(bool(common.get("record")) and
+                             "/joint_states" in common.get("record_topics", ["/joint_states"]))
+        readers = 2 + recorder_reads
+        plant_over = {**common, "sim_duration": float(duration),
+                      "min_subscribers": readers + (1 if collect_states else 0)}
         collector = Collector(domain.id, joint=str(common.get("joint_name", "disk_joint")), states=collect_states)
         exes = executables or {}
         for name, over in (("controller", common), ("monitor", common)):
@@ -278,7 +284,7 @@ def run_loop(params_files: Sequence[str | Path], duration: float, *, overrides: 
         # every command from the first one) and both readers of /joint_states
         node = collector.node
         collector.spin_until(lambda: node.count_publishers("/effort_controller/commands") >= 1 and
-                             node.count_subscribers("/joint_states") >= 2, timeout, procs)
+                             node.count_subscribers("/joint_states") >= readers, timeout, procs)
         procs.insert(0, start("plant", node_command("plant", params_files, plant_over, exes.get("plant")), env,
                               log_dir))
         expected: list[int] = []
