@@ -132,3 +132,26 @@ def test_sigkill_of_recording_monitor_keeps_flushed_data(tmp_path):
                           timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert "TRUNCATED" in proc.stdout and "Traceback" not in proc.stderr
+
+
+def test_unwritable_bag_dir_is_a_diagnostic_not_a_crash(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    with harness.allocate_domain() as domain:
+        env = harness.ros_env(domain.id)
+        collector = harness.Collector(domain.id, states=False)
+        mon = harness.start("monitor", harness.node_command(
+            "monitor", [CONFIG / "point_A.yaml"], {"record": True, "bag_dir": str(blocker / "bags")}), env, tmp_path)
+        try:
+            def reported() -> bool:
+                st = next((v for k, v in collector.status.items() if k.startswith("monitor:")), {})
+                return bool(st.get("bag_error"))
+            assert collector.spin_until(reported, 60, [mon]), mon.output()
+            st = next(v for k, v in collector.status.items() if k.startswith("monitor:"))
+            assert st["level"] == 2 and "recording failed" in st["message"]
+            assert mon.popen.poll() is None  # still running
+        finally:
+            assert mon.terminate() < 5.0
+            collector.close()
+    assert mon.popen.returncode == 0
+    assert "Traceback" not in mon.output()
