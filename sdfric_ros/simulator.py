@@ -31,7 +31,7 @@ from __future__ import annotations
 import math
 from functools import lru_cache
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
+from typing import Sequence
 
 import numpy as np
 
@@ -110,13 +110,6 @@ def propagate(x: float, v: float, u: float, dt: float, m: float, b: float, fc: f
     return x, v, start_kind, t_zero, REVERSAL, x_zero
 
 
-def effective_damping(disk: DiskParameters, velocity_amplitude: float) -> DiskParameters:
-    """The describing-function model of Sec. 3.2: b + 4 fC/(pi V), without Coulomb friction."""
-    velocity_amplitude = check_real("velocity_amplitude", velocity_amplitude, low=0.0, low_open=True)
-    b_c = 4.0 * disk.coulomb_friction / (math.pi * velocity_amplitude)
-    return disk.with_damping(disk.viscous_damping + b_c, 0.0)
-
-
 @dataclass
 class SimulationResult:
     """Sampled trajectory of one run: ``t, x, v`` at every sampling instant and ``u`` held after it."""
@@ -188,21 +181,19 @@ def _filled(n: int, values: list[float]) -> np.ndarray:
 
 
 def simulate(disk: DiskParameters, control: ControlParameters, initial: InitialState,
-             duration: float, *, stop_at_rest: bool = True,
-             command: Callable[[float], float] | None = None) -> SimulationResult:
+             duration: float, *, stop_at_rest: bool = True) -> SimulationResult:
     """Exact simulation of Eq. 1 from ``initial`` over ``duration`` seconds.
 
     Every sampling instant ``t_j = j tau`` up to ``duration`` is returned.  Once
     the disk sticks with ``|u| <= fC`` at a sampling instant nothing changes any
     more; with ``stop_at_rest`` the remaining samples are filled without
-    integrating.  ``command`` replaces the P law (a function of the sampled
-    position) -- the lockstep plant uses the same :func:`propagate`.
+    integrating.  The lockstep plant node steps the same :func:`propagate`.
     """
     duration = check_real("duration", duration, low=0.0)
     tau = control.sample_period
     n = int(math.floor(duration / tau + 1e-9)) + 1
     m, b, fc = disk.inertia, disk.viscous_damping, disk.coulomb_friction
-    law = control.command if command is None else command
+    law = control.command
     xs: list[float] = []
     vs: list[float] = []
     us: list[float] = []
@@ -215,7 +206,7 @@ def simulate(disk: DiskParameters, control: ControlParameters, initial: InitialS
         append_x(x)
         append_v(v)
         append_u(u)
-        if v == 0.0 and abs(u) <= fc and stop_at_rest and command is None:
+        if v == 0.0 and abs(u) <= fc and stop_at_rest:
             at_rest = True  # stuck with |u| <= fC: nothing changes any more
             break
         if j == n - 1:
