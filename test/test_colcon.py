@@ -55,9 +55,19 @@ def test_install_layout(install):
     assert (pkg / "share" / "sdfric_ros" / "launch" / "sdfric.launch.py").is_file()
 
 
+def test_installed_package_is_the_one_imported(install, domain):
+    # the venv's editable install is a plain path entry (editable_mode=compat): the install space's
+    # PYTHONPATH (what colcon's setup scripts set) comes first, so the install's modules are the ones run
+    env = _env(install, domain)
+    code = "import sdfric_ros, sdfric_ros.nodes.plant as p; print(sdfric_ros.__file__); print(p.__file__)"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60,
+                         cwd=install)  # not the repository: "-c" puts the working directory first
+    assert out.returncode == 0, out.stderr
+    for line in out.stdout.split():
+        assert Path(line).resolve().is_relative_to(install.resolve()), line
+
+
 def test_installed_executable_rejects_a_bad_parameter_in_one_line(install, domain, tmp_path):
-    # NB: in this venv the package is also pip-installed in editable mode, and setuptools' editable finder
-    # precedes PYTHONPATH: the installed entry points import the same sources (on a ROS machine, the install's)
     env = _env(install, domain)
     exe = install / "sdfric_ros" / "lib" / "sdfric_ros" / "controller"
     proc = harness.start("controller", [str(exe), "--ros-args", "-p", "kp:=-3.0"], env, tmp_path)
