@@ -29,6 +29,21 @@ def finite_or_none(value: float | None) -> float | None:
     return value if math.isfinite(value) else None
 
 
+def format_value(value: object, digits: int = 4, unit: str = "") -> str:
+    """A value for people: '-' for None, yes/no, ``digits`` significant digits and an optional unit.
+
+    >>> format_value(None), format_value(True), format_value(0.0442507, 3, "rad"), format_value("concave")
+    ('-', 'yes', '0.0443 rad', 'concave')
+    """
+    if value is None:
+        return "-"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        return f"{value:.{digits}g}" + (f" {unit}" if unit else "")
+    return str(value)
+
+
 def velocity_amplitude(disk: DiskParameters, kp: float, x0: float, setting: float | str) -> float | None:
     """The DF velocity amplitude V for this point: the configured value or V = x0 omega_d."""
     if setting == SELF_CONSISTENT:

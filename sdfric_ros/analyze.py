@@ -30,7 +30,7 @@ from typing import Sequence
 import numpy as np
 
 from sdfric_ros import stability
-from sdfric_ros.analysis import analytic, finite_or_none
+from sdfric_ros.analysis import analytic, finite_or_none, format_value
 from sdfric_ros.bag import DIAGNOSTIC_ARRAY, JOINT_STATE, BagContents, BagError, decode_diagnostic_array, read_bag
 from sdfric_ros.envelope import EnvelopeEstimate, TheoryEnvelope, estimate_envelope
 from sdfric_ros.parameters import ControlParameters, DiskParameters, ParameterError
@@ -375,13 +375,7 @@ def plot_analysis(analysis: BagAnalysis, path: str) -> None:
 
 
 def _f(value: object, unit: str = "") -> str:
-    if value is None:
-        return "-"
-    if isinstance(value, bool):
-        return "yes" if value else "no"
-    if isinstance(value, float):
-        return f"{value:.5g}{(' ' + unit) if unit else ''}"
-    return str(value)
+    return format_value(value, 5, unit)
 
 
 def format_report(a: BagAnalysis) -> str:

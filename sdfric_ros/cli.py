@@ -14,7 +14,7 @@ import sys
 from typing import Sequence
 
 from sdfric_ros import chart_cli, stability
-from sdfric_ros.analysis import ANALYTIC_KEYS, analyse_point, analytic, finite_or_none, run_point
+from sdfric_ros.analysis import ANALYTIC_KEYS, analyse_point, analytic, finite_or_none, format_value, run_point
 from sdfric_ros.config import Config, ConfigError, Point, load_config
 from sdfric_ros.parameters import ControlParameters, ParameterError, check_real
 
@@ -50,18 +50,8 @@ def _print_json(obj: object) -> None:
     sys.stdout.write("\n")
 
 
-def _fmt(value: object) -> str:
-    if value is None:
-        return "-"
-    if isinstance(value, bool):
-        return "yes" if value else "no"
-    if isinstance(value, float):
-        return f"{value:.4g}"
-    return str(value)
-
-
 def _table(rows: list[dict], keys: Sequence[str]) -> str:
-    cells = [[k for k in keys]] + [[_fmt(r.get(k)) for k in keys] for r in rows]
+    cells = [[k for k in keys]] + [[format_value(r.get(k)) for k in keys] for r in rows]
     widths = [max(len(row[i]) for row in cells) for i in range(len(keys))]
     lines = ["  ".join(c.rjust(w) for c, w in zip(row, widths)) for row in cells]
     lines.insert(1, "  ".join("-" * w for w in widths))

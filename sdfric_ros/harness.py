@@ -22,6 +22,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterable, Sequence
 
+from sdfric_ros.analysis import format_value
+
 DOMAIN_RANGE = range(10, 40)
 LOCK_DIR = Path(os.environ.get("TMPDIR", "/tmp"))
 
@@ -368,13 +370,7 @@ def params_file_for(point: str | None, params_file: str | None = None) -> Path:
 
 
 def _g(value: object) -> str:
-    if value is None:
-        return "-"
-    if isinstance(value, bool):
-        return "yes" if value else "no"
-    if isinstance(value, float):
-        return f"{value:.6g}"
-    return str(value)
+    return format_value(value, 6)
 
 
 def loop_report(run: LoopRun, params_file: Path, duration: float) -> str:
