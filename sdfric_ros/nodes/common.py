@@ -26,7 +26,7 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from sdfric_ros.loop import format_value
+from sdfric_ros.loop import DropCounter, Dropped, check_command, format_value, pick_joint
 from sdfric_ros.node_params import Spec, specs_for, validate
 
 #: Reliable, keep-last 1000: publishers and the lockstep's own subscriptions.
@@ -86,6 +86,24 @@ class ParameterizedNode(Node):
     def p(self, name: str):
         """The current value of a declared parameter."""
         return self.get_parameter(name).value
+
+    def joint_position(self, msg, joint: str, drops: DropCounter) -> float | None:
+        """The position of ``joint`` in a JointState, or None: the message is counted and warned about."""
+        try:
+            return pick_joint(msg.name, msg.position, msg.velocity, msg.effort, joint)[0]
+        except Dropped as exc:
+            drops.add(exc.kind)
+            self.get_logger().warn(f"dropped joint state: {exc}", throttle_duration_sec=1.0)
+            return None
+
+    def command_value(self, msg, drops: DropCounter) -> float | None:
+        """The torque of a Float64MultiArray command, or None: the message is counted and warned about."""
+        try:
+            return check_command(msg.data)
+        except Dropped as exc:
+            drops.add(exc.kind)
+            self.get_logger().warn(f"dropped command: {exc}", throttle_duration_sec=1.0)
+            return None
 
     def _check_parameters(self, params: list[Parameter]) -> SetParametersResult:
         for param in params:

@@ -36,7 +36,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from sdfric_ros.loop import ControllerLogic, DropCounter, Dropped, PeriodStats, pick_joint
+from sdfric_ros.loop import ControllerLogic, DropCounter, PeriodStats
 from sdfric_ros.node_params import CONTROLLER
 from sdfric_ros.nodes.common import OK, RELIABLE, WARN, ParameterizedNode, diagnostic_array, main_for, status
 from sdfric_ros.parameters import ControlParameters
@@ -85,11 +85,8 @@ class ControllerNode(ParameterizedNode):
         self.wall.tick(time.monotonic())
 
     def _on_state(self, msg: JointState) -> None:
-        try:
-            x, _, _ = pick_joint(msg.name, msg.position, msg.velocity, msg.effort, self.joint)
-        except Dropped as exc:
-            self.drops.add(exc.kind)
-            self.get_logger().warn(f"dropped joint state: {exc}", throttle_duration_sec=1.0)
+        x = self.joint_position(msg, self.joint, self.drops)
+        if x is None:
             return
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         self.latest = (stamp, x)

@@ -32,7 +32,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from sdfric_ros.loop import DropCounter, Dropped, MonitorLogic, check_command, pick_joint
+from sdfric_ros.loop import DropCounter, MonitorLogic
 from sdfric_ros.node_params import MONITOR
 from sdfric_ros.nodes.common import ERROR, OK, RELIABLE, RELIABLE_ALL, WARN, ParameterizedNode, diagnostic_array, main_for, \
     status
@@ -79,20 +79,14 @@ class MonitorNode(ParameterizedNode):
             self.logic.reset()
 
     def _on_state(self, msg: JointState) -> None:
-        try:
-            x, _, _ = pick_joint(msg.name, msg.position, msg.velocity, msg.effort, self.joint)
-        except Dropped as exc:
-            self.drops.add(exc.kind)
-            self.get_logger().warn(f"dropped joint state: {exc}", throttle_duration_sec=1.0)
+        x = self.joint_position(msg, self.joint, self.drops)
+        if x is None:
             return
         self.logic.update(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec, x)
 
     def _on_command(self, msg: Float64MultiArray) -> None:
-        try:
-            u = check_command(msg.data)
-        except Dropped as exc:
-            self.command_drops.add(exc.kind)
-            self.get_logger().warn(f"dropped command: {exc}", throttle_duration_sec=1.0)
+        u = self.command_value(msg, self.command_drops)
+        if u is None:
             return
         self.logic.command(u)
 

@@ -43,7 +43,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from sdfric_ros.loop import DropCounter, Dropped, PlantModel, check_command, stamp_ns
+from sdfric_ros.loop import DropCounter, PlantModel, stamp_ns
 from sdfric_ros.node_params import PLANT
 from sdfric_ros.nodes.common import ERROR, OK, RELIABLE, WARN, ParameterizedNode, diagnostic_array, main_for, \
     status
@@ -210,11 +210,8 @@ class PlantNode(ParameterizedNode):
 
     # -- callbacks --------------------------------------------------------------------------------
     def _on_command(self, msg: Float64MultiArray) -> None:
-        try:
-            u = check_command(msg.data)
-        except Dropped as exc:
-            self.drops.add(exc.kind)
-            self.get_logger().warn(f"dropped command: {exc}", throttle_duration_sec=1.0)
+        u = self.command_value(msg, self.drops)
+        if u is None:
             return
         self.n_commands += 1
         if self.mode == "sim":
