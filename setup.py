@@ -27,11 +27,11 @@ setup(
     extras_require={"test": ["pytest"]},
     entry_points={
         "console_scripts": [
-            "sdfric = sdfric_ros.cli:main",
-            "plant = sdfric_ros.nodes.plant:main",
-            "controller = sdfric_ros.nodes.controller:main",
-            "monitor = sdfric_ros.nodes.monitor:main",
-            "replay = sdfric_ros.replay:main",
+            "sdfric = sdfric_ros.cli.main:main",
+            "plant = sdfric_ros.ros.plant:main",
+            "controller = sdfric_ros.ros.controller:main",
+            "monitor = sdfric_ros.ros.monitor:main",
+            "replay = sdfric_ros.ros.replay:main",
         ],
     },
 )

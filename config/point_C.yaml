@@ -28,3 +28,10 @@
     velocity_amplitude: 32.4593  # describing-function V [rad/s] (Table 1)
     hysteresis: 1.0e-6        # envelope estimator [rad]
     rest_time: 0.05           # envelope estimator [s]
+    # recording (monitor; read-only): record:=true writes a new bag under bag_dir per run
+    record: false
+    bag_dir: bags
+    record_topics: ["/joint_states", "/effort_controller/commands", "/diagnostics"]
+    compression: zstd         # MCAP chunk compression: zstd | none
+    chunk_size: 1048576       # uncompressed bytes per chunk
+    flush_period: 1.0         # [s] at most this much is lost on SIGKILL

@@ -2,6 +2,6 @@
 
 import sys
 
-from sdfric_ros.cli import main
+from sdfric_ros.cli.main import main
 
 sys.exit(main())

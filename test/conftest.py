@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from sdfric_ros.config import load_config
+from sdfric_ros.core.config import load_config
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / "config"
@@ -14,8 +14,8 @@ CONFIG = REPO / "config"
 
 @pytest.fixture
 def domain():
-    """A ROS_DOMAIN_ID in 10..39 held for this test only (file lock; see sdfric_ros.harness)."""
-    from sdfric_ros.harness import allocate_domain
+    """A ROS_DOMAIN_ID in 10..39 held for this test only (file lock; see sdfric_ros.ros.harness)."""
+    from sdfric_ros.ros.harness import allocate_domain
     with allocate_domain() as d:
         yield d.id
 

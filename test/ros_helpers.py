@@ -1,29 +1,7 @@
-"""Helpers for the ROS integration tests: isolated environments and small publisher/subscriber processes.
-
-Every ROS process gets ``ROS_DOMAIN_ID`` in 40..69 (this suite's range on shared machines) and
-``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``.
-"""
+"""Helpers for the ROS integration tests: small publisher/subscriber processes (environments:
+:func:`sdfric_ros.ros.harness.ros_env` on the ``domain`` fixture's id)."""
 
 from __future__ import annotations
-
-import os
-import sys
-from pathlib import Path
-
-VENV = Path(sys.prefix)
-
-
-def ros_env(domain: int) -> dict[str, str]:
-    """The environment of a ROS process of one test graph (each test its own domain, 40..69)."""
-    if not 40 <= domain <= 69:
-        raise ValueError(f"ROS_DOMAIN_ID {domain} is outside this suite's range 40..69")
-    env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(domain)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    prefix = env.get("AMENT_PREFIX_PATH", "")
-    env["AMENT_PREFIX_PATH"] = os.pathsep.join(p for p in (str(VENV), prefix) if p)
-    env["PYTHONUNBUFFERED"] = "1"
-    return env
 
 
 def rclpy_available() -> bool:

@@ -13,12 +13,12 @@ import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from sdfric_ros.analyze import analyze_bag
-from sdfric_ros.bag import JOINT_STATE, BagWriter, write_trajectory_bag
-from sdfric_ros.cli import main
-from sdfric_ros.config import load_config
-from sdfric_ros.envelope import estimate_envelope
-from sdfric_ros.simulator import simulate
+from sdfric_ros.bags.analysis import analyze_bag
+from sdfric_ros.bags import JOINT_STATE, BagWriter, write_trajectory_bag
+from sdfric_ros.cli.main import main
+from sdfric_ros.core.config import load_config
+from sdfric_ros.core.envelope import estimate_envelope
+from sdfric_ros.core.simulator import simulate
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 
@@ -80,8 +80,8 @@ def test_theory_from_the_recorded_diagnostics_agrees(bag_a, point_a, capsys):
 
 
 def test_diagnostics_are_read_tolerantly(tmp_path):
-    from sdfric_ros.analyze import diagnostics_parameters
-    from sdfric_ros.bag import DIAGNOSTIC_ARRAY, encode_diagnostic_array, read_bag
+    from sdfric_ros.bags.analysis import diagnostics_parameters
+    from sdfric_ros.bags import DIAGNOSTIC_ARRAY, encode_diagnostic_array, read_bag
     with BagWriter(tmp_path, name="diag") as w:
         w.add_topic("/diagnostics", DIAGNOSTIC_ARRAY)
         w.write("/diagnostics", encode_diagnostic_array(0.0, [
@@ -217,7 +217,7 @@ def test_bad_input_exits_2_with_one_line(tmp_path, capsys):
 def test_analyze_runs_without_rclpy(bag_a):
     """The analyze path must not import rclpy (it runs on machines without ROS)."""
     code = ("import sys; sys.modules['rclpy'] = None\n"
-            "from sdfric_ros.cli import main\n"
+            "from sdfric_ros.cli.main import main\n"
             f"sys.exit(main(['analyze', {str(bag_a)!r}, '--json']))\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr

@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import errno
 import math
 import random
-import threading
 
 import numpy as np
 import pytest
@@ -15,7 +13,7 @@ from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
-from sdfric_ros.bag import (DIAGNOSTIC_ARRAY, JOINT_STATE, BagError, BagWriter, JointStateSample,
+from sdfric_ros.bags import (DIAGNOSTIC_ARRAY, JOINT_STATE, BagError, BagWriter, JointStateSample,
                             decode_diagnostic_array, decode_joint_state, encode_diagnostic_array,
                             encode_joint_state, joint_state_encoder, message_definition, read_bag,
                             type_description_hash)
@@ -200,44 +198,46 @@ def test_unwritable_bag_dir_is_a_clear_error(tmp_path):
         BagWriter(tmp_path, compression="lz5")
 
 
-def test_disk_full_is_reported_not_raised(tmp_path):
-    errors: list[BagError] = []
-    done = threading.Event()
+DISK_FULL = r"""
+import json, resource, signal, sys, threading
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the limit fails with EFBIG instead
+resource.setrlimit(resource.RLIMIT_FSIZE, (20000, 20000))  # no file of this process may exceed 20 kB
+from sdfric_ros.bags import JOINT_STATE, BagWriter, JointStateSample, encode_joint_state
+errors, done = [], threading.Event()
+w = BagWriter(sys.argv[1], compression="none", chunk_size=4096,
+              on_error=lambda e: (errors.append(f"{type(e).__name__}: {e}"), done.set()))
+w.add_topic("/joint_states", JOINT_STATE)
+cdr = encode_joint_state(JointStateSample(0.0, ("disk_joint",), (0.1,), (0.0,), (0.0,)))
+refused = sum(not w.write("/joint_states", cdr, k) for k in range(5000))  # never raises
+done.wait(30)
+refused += not w.write("/joint_states", cdr, 10**6)
+w.close()
+print(json.dumps({"errors": errors, "dropped": w.dropped, "refused": refused, "path": str(w.path)}))
+"""
 
-    def on_error(e: BagError) -> None:
-        errors.append(e)
-        done.set()
 
-    w = BagWriter(tmp_path, compression="none", chunk_size=4096, on_error=on_error)
-    w.add_topic("/joint_states", JOINT_STATE)
-    real_write = w._fh.write
-
-    def full(data):  # the disk fills up after the first chunk
-        if w._file.n_messages > 0:
-            raise OSError(errno.ENOSPC, "No space left on device")
-        return real_write(data)
-    w._fh.write = full
-    cdr = encode_joint_state(JointStateSample(0.0, ("disk_joint",), (0.1,), (0.0,), (0.0,)))
-    for k in range(2000):
-        w.write("/joint_states", cdr, k)  # never raises
-    assert done.wait(30)
-    assert not w.write("/joint_states", cdr, 10**6)
-    w.close()
-    assert len(errors) == 1 and "No space left on device" in str(errors[0]) and w.error is errors[0]
-    assert w.dropped >= 1
+def test_a_full_disk_is_reported_not_raised(tmp_path):
+    """A real write failure (the file size limit of the process: EFBIG), not a patched one."""
+    import json
+    import subprocess
+    import sys
+    out = subprocess.run([sys.executable, "-c", DISK_FULL, str(tmp_path)], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr
+    res = json.loads(out.stdout)
+    (error,) = res["errors"]  # reported once, from the writer thread
+    assert error.startswith("BagWriteError: bag ") and "cannot be written: File too large" in error
+    assert res["refused"] >= 1 and res["dropped"] == res["refused"]  # every refused write is counted
+    bag = read_bag(res["path"])  # what reached the disk before the failure reads back, in order
+    assert bag.truncated
+    names = [decode_joint_state(d).name for _, d in bag.messages["/joint_states"]]
+    assert 0 < len(names) < 5000 and set(names) == {("disk_joint",)}
 
 
 def test_write_to_unknown_topic_is_rejected(tmp_path):
     with BagWriter(tmp_path) as w:
         with pytest.raises(BagError, match="add_topic"):
             w.write("/nope", b"\x00\x01\x00\x00", 0)
-
-
-def test_module_example_runs():
-    import doctest
-
-    import sdfric_ros.bag
-    assert doctest.testmod(sdfric_ros.bag).failed == 0
 
 
 def test_split_bag_is_read_file_after_file(tmp_path):

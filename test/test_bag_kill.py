@@ -15,14 +15,14 @@ from mcap.stream_reader import StreamReader
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
-from sdfric_ros.bag import decode_joint_state, read_bag
-from sdfric_ros.cli import main
+from sdfric_ros.bags import decode_joint_state, read_bag
+from sdfric_ros.cli.main import main
 
 FLUSHED = 2000
 
 CHILD = r'''
 import sys, signal, time, threading
-from sdfric_ros.bag import BagWriter, JointStateSample, encode_joint_state, JOINT_STATE
+from sdfric_ros.bags import BagWriter, JointStateSample, encode_joint_state, JOINT_STATE
 bag_dir, mode = sys.argv[1], sys.argv[2]
 stop = threading.Event()
 signal.signal(signal.SIGTERM, lambda *a: stop.set())

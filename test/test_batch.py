@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from sdfric_ros.batch import GROWING, REST, UNDECIDED, propagate_batch, simulate_batch
-from sdfric_ros.parameters import ControlParameters, DiskParameters, InitialState
-from sdfric_ros.simulator import REVERSAL, STICK, classify_outcome, propagate, simulate
+from sdfric_ros.core.batch import GROWING, REST, UNDECIDED, propagate_batch, simulate_batch
+from sdfric_ros.core.parameters import ControlParameters, DiskParameters, InitialState
+from sdfric_ros.core.simulator import REVERSAL, STICK, classify_outcome, propagate, simulate
 
 M, B, FC = 7.58e-5, 1e-4, 1.05e-2
 
@@ -79,7 +79,7 @@ def test_batch_trajectories_equal_scalar_simulator_to_1e12(seed: int) -> None:
 
 
 def test_stop_growing_keeps_the_verdicts_and_the_table_points() -> None:
-    # the paper's Table 2 points: B grows, all the others come to rest (DESIGN.md / sdfric points)
+    # the paper's Table 2 points: B grows, all the others come to rest (docs/design.md, sdfric points)
     tau = np.array([2e-3, 1.25e-3, 4e-3, 0.33e-3, 1.5e-3, 0.5e-3])
     kp = np.array([0.5, 0.75, 0.285, 0.6, 0.3, 0.1])
     fast = simulate_batch(M, B, FC, tau, kp, 0.4, duration=5.0)

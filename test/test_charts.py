@@ -13,11 +13,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sdfric_ros import plots, stability
-from sdfric_ros.batch import GROWING, REST, UNDECIDED
-from sdfric_ros.cli import main
-from sdfric_ros.config import load_config
-from sdfric_ros.progress import Progress, progress_wanted
+from sdfric_ros.charts import KINDS, curves, figure, histories
+from sdfric_ros.charts import stability as charts
+from sdfric_ros.core import stability
+from sdfric_ros.core.batch import GROWING, REST, UNDECIDED
+from sdfric_ros.cli.main import main
+from sdfric_ros.core.config import load_config
+from sdfric_ros.core.progress import Progress, progress_wanted
 
 CONFIG = load_config()
 
@@ -33,22 +35,40 @@ def svg_size_px(path: Path) -> tuple[float, float]:
     w = re.search(r'<svg[^>]*\swidth="([\d.]+)pt"', head, re.S)
     h = re.search(r'<svg[^>]*\sheight="([\d.]+)pt"', head, re.S)
     assert w and h, head[:300]
-    return float(w.group(1)) * plots.DPI / 72.0, float(h.group(1)) * plots.DPI / 72.0
+    return float(w.group(1)) * figure.DPI / 72.0, float(h.group(1)) * figure.DPI / 72.0
 
 
 # --- every kind, PNG and SVG, requested size --------------------------------------------------
 
-@pytest.mark.parametrize("kind", plots.KINDS)
+def colour_fraction(png: Path, colour: str) -> float:
+    """Fraction of the image's pixels within 1/255 of ``colour`` (what was drawn, not how many bytes)."""
+    from matplotlib.colors import to_rgb
+    from matplotlib.image import imread
+    rgb = imread(str(png))[..., :3]
+    return float(np.mean(np.all(np.abs(rgb - np.array(to_rgb(colour))) <= 1.5 / 255, axis=-1)))
+
+
+#: The fill each chart kind must show: the stable region, or the simulated rest and growing cells.
+FILLS = {"dimensionless-frictionless": [figure.YELLOW], "dimensionless-friction": [figure.YELLOW],
+         "dimensional": [figure.YELLOW], "simulated": [charts.SIM_COLOURS["rest"], charts.SIM_COLOURS["growing"]]}
+
+
+@pytest.mark.parametrize("kind", KINDS)
 def test_every_kind_writes_png_and_svg_of_the_requested_size(kind: str, tmp_path: Path, capsys) -> None:
-    extra = ["--grid", "12", "--duration", "0.5"] if kind == "simulated" else []
+    extra = ["--grid", "12", "--duration", "2"] if kind == "simulated" else []
     png, svg = tmp_path / "c.png", tmp_path / "c.svg"
     assert main(["chart", "--kind", kind, "--out", str(png), "--width", "640", "--height", "480", *extra]) == 0
     assert main(["chart", "--kind", kind, "--out", str(svg), "--size", "900x500", *extra]) == 0
     assert png_size(png) == (640, 480)
-    assert png.stat().st_size > 10_000
+    for colour in FILLS[kind]:
+        assert colour_fraction(png, colour) > 0.03, colour  # a region of the plot, not a legend patch
     w, h = svg_size_px(svg)
     assert (round(w), round(h)) == (900, 500)
-    assert svg.stat().st_size > 10_000 and "<path" in svg.read_text()
+    text = svg.read_text()
+    if kind == "simulated":  # the cells are rasterized into the SVG; the limits are vector paths
+        assert "<image" in text and text.count("<path") > 20
+    else:
+        assert f"fill: {figure.YELLOW}" in text
     assert f"wrote {png}" in capsys.readouterr().out
 
 
@@ -58,7 +78,7 @@ def test_csv_dimensionless_friction_equals_core_functions(tmp_path: Path) -> Non
     csv_path = tmp_path / "b.csv"
     assert main(["chart", "--kind", "dimensionless-friction", "--sigma-over-x0", "2", "--out",
                  str(tmp_path / "f.png"), "--csv", str(csv_path)]) == 0
-    c = plots.read_curves_csv(csv_path)
+    c = curves.read_curves_csv(csv_path)
     assert list(c) == ["theta", "p_max", "p_max_flip", "p_complex_low", "p_complex_high", "p_cr"]
     assert c["theta"].size == 400
     for i in range(0, 400, 7):
@@ -76,7 +96,7 @@ def test_csv_dimensionless_friction_equals_core_functions(tmp_path: Path) -> Non
 def test_csv_dimensional_equals_core_functions_in_si_units(tmp_path: Path) -> None:
     csv_path = tmp_path / "d.csv"
     assert main(["chart", "--kind", "dimensional", "--out", str(tmp_path / "d.png"), "--csv", str(csv_path)]) == 0
-    c = plots.read_curves_csv(csv_path)
+    c = curves.read_curves_csv(csv_path)
     assert list(c) == ["tau_s", "kp_frictionless_Nm_per_rad", "kp_describing_function_Nm_per_rad",
                        "kp_eq24_Nm_per_rad"]
     assert c["tau_s"][-1] == pytest.approx(5e-3)  # default range from the points: 1.25 x 4 ms
@@ -97,16 +117,16 @@ def test_csv_dimensional_equals_core_functions_in_si_units(tmp_path: Path) -> No
 
 @pytest.fixture(scope="module")
 def grid40():
-    tau_hi, kp_hi = plots.default_ranges(CONFIG)
-    tau, kp, outcome = plots.simulate_grid(CONFIG, grid=40, duration=3.0, tau_range=(tau_hi / 50, tau_hi),
+    tau_hi, kp_hi = curves.default_ranges(CONFIG)
+    tau, kp, outcome = curves.simulate_grid(CONFIG, grid=40, duration=3.0, tau_range=(tau_hi / 50, tau_hi),
                                            kp_range=(kp_hi / 40, kp_hi))
-    return tau, kp, outcome, plots.dimensional_curves(CONFIG, tau)
+    return tau, kp, outcome, curves.dimensional_curves(CONFIG, tau)
 
 
 def test_simulated_chart_agrees_with_eq24_outside_a_1_percent_band(grid40) -> None:
     tau, kp, outcome, limits = grid40
-    a = plots.agreement(tau, kp, outcome, limits["kp_eq24_Nm_per_rad"], band=plots.AGREEMENT_BAND, name="Eq. 24")
-    assert plots.AGREEMENT_BAND == 0.01
+    a = curves.agreement(tau, kp, outcome, limits["kp_eq24_Nm_per_rad"], band=curves.AGREEMENT_BAND, name="Eq. 24")
+    assert curves.AGREEMENT_BAND == 0.01
     assert a.compared > 0.95 * outcome.size
     assert a.agree == a.compared, a.line()  # every cell outside +-1 % of kp_cr: rest below, growing above
     assert np.sum(outcome == REST) > 500 and np.sum(outcome == GROWING) > 500
@@ -116,7 +136,7 @@ def test_simulated_chart_disagrees_with_the_describing_function_at_small_tau(gri
     tau, kp, outcome, limits = grid40
     r24 = kp[:, None] / limits["kp_eq24_Nm_per_rad"][None, :]
     rdf = kp[:, None] / limits["kp_describing_function_Nm_per_rad"][None, :]
-    band = plots.AGREEMENT_BAND
+    band = curves.AGREEMENT_BAND
     # DF says stable, Eq. 24 unstable: only at small tau (the paper: not conservative there) -- and it grows
     optimistic = (r24 > 1 + band) & (rdf < 1 - band)
     assert optimistic.sum() >= 5
@@ -126,18 +146,18 @@ def test_simulated_chart_disagrees_with_the_describing_function_at_small_tau(gri
     pessimistic = (r24 < 1 - band) & (rdf > 1 + band)
     assert pessimistic.sum() >= 5 and np.all(outcome[pessimistic] == REST)
     assert tau[pessimistic.any(axis=0)].min() > 2e-3
-    a = plots.agreement(tau, kp, outcome, limits["kp_describing_function_Nm_per_rad"], band=band, name="DF")
+    a = curves.agreement(tau, kp, outcome, limits["kp_describing_function_Nm_per_rad"], band=band, name="DF")
     # (cells within the band of kp_cr but not of the DF limit add a few more disagreements)
     assert a.disagree >= optimistic.sum() + pessimistic.sum()
     assert a.fraction < 0.98
 
 
 def test_simulated_chart_notes_and_point_b(tmp_path: Path) -> None:
-    chart = plots.chart_simulated(CONFIG, grid=10, duration=1.0, tau_max=2e-3, kp_max=1.0)
+    chart = charts.chart_simulated(CONFIG, grid=10, duration=1.0, tau_max=2e-3, kp_max=1.0)
     assert chart.data["outcome"].shape == (10, 10)
     assert sum(chart.data["counts"].values()) == 100
     assert any(n.startswith("Eq. 24:") for n in chart.notes)
-    from sdfric_ros.batch import simulate_batch
+    from sdfric_ros.core.batch import simulate_batch
     b = CONFIG.point("B")
     res = simulate_batch(CONFIG.disk.inertia, CONFIG.disk.viscous_damping, CONFIG.disk.coulomb_friction,
                          b.sample_period, b.kp, 0.4, duration=5.0)
@@ -147,7 +167,7 @@ def test_simulated_chart_notes_and_point_b(tmp_path: Path) -> None:
 
 def test_agreement_counts_undecided_separately() -> None:
     tau, kp = np.array([1.0]), np.array([0.5, 2.0])
-    a = plots.agreement(tau, kp, np.array([[UNDECIDED], [REST]]), np.array([1.0]), band=0.1, name="t")
+    a = curves.agreement(tau, kp, np.array([[UNDECIDED], [REST]]), np.array([1.0]), band=0.1, name="t")
     assert (a.compared, a.agree, a.undecided, a.disagree) == (2, 0, 1, 1)
 
 
@@ -157,11 +177,11 @@ def test_simulate_plot_writes_history(tmp_path: Path, capsys) -> None:
     out = tmp_path / "a.png"
     assert main(["simulate", "--point", "A", "--plot", str(out)]) == 0
     assert png_size(out) == (1400, 450)
-    h = plots.history(CONFIG, CONFIG.point("A"))
+    h = histories.history(CONFIG, CONFIG.point("A"))
     assert h.envelope.envelope == "concave" and h.nonlinear.outcome == "rest"
-    assert h.effective is not None and h.effective.outcome != "rest"  # no friction: it never sticks
+    assert h.effective is not None and h.effective.outcome == "undecided"  # no friction: it never sticks
     assert h.delta == pytest.approx(0.021)
-    tk, ak = plots.fitted_envelope(h.envelope)
+    tk, ak = histories.fitted_envelope(h.envelope)
     assert ak[0] == h.envelope.amplitudes[0] and ak[1] == pytest.approx(h.envelope.r * ak[0] - h.envelope.c)
 
 
@@ -178,7 +198,7 @@ def test_report_markdown_and_self_contained_html(tmp_path: Path, capsys) -> None
     assert len(srcs) == 6 and all(s.startswith("data:image/png;base64,") for s in srcs)
     assert "Fig. 5" in md and "Fig. 6" in md and "Eq. 24:" in md
     # the table's verdicts are analyse_point's
-    from sdfric_ros.analysis import analyse_point
+    from sdfric_ros.core.point_analysis import analyse_point
     row_b = analyse_point(CONFIG, CONFIG.point("B"))
     assert row_b["outcome"] == "growing" and row_b["df_stable"] is True
     line_b = next(line for line in md.splitlines() if line.startswith("| B |"))
@@ -197,7 +217,8 @@ def test_report_markdown_and_self_contained_html(tmp_path: Path, capsys) -> None
     (["chart", "--kind", "dimensional", "--size", "20x20"], "--size"),
     (["chart", "--kind", "dimensional", "--width", "-3"], "--width"),
     (["chart", "--kind", "dimensional", "--csv", "/nonexistent-dir/c.csv"], "--csv"),
-    (["simulate", "--point", "A", "--plot", "/nonexistent-dir/a.png"], "--out"),
+    (["simulate", "--point", "A", "--plot", "/nonexistent-dir/a.png"], "--plot '/nonexistent-dir/a.png'"),
+    (["simulate", "--point", "A", "--plot", "a.jpg"], "--plot 'a.jpg': the extension must be .png or .svg"),
     (["report", "--out", "/dev/null"], "--out"),
 ])
 def test_bad_input_is_one_line_exit_2(argv, needle, capsys, tmp_path, monkeypatch) -> None:
@@ -258,9 +279,9 @@ def test_undamped_disk_b_zero_charts_and_eq24(tmp_path: Path) -> None:
     kp_cr = stability.kp_critical(config.disk, 1e-3, 0.3)  # theta = 0: the root search starts above kappa = 0
     assert kp_cr is not None and kp_cr > 0.3
     assert stability.kp_max(config.disk, 1e-3)[0] == 0.0  # no damping: never stable without friction
-    chart = plots.chart_simulated(config, grid=8, duration=1.0, kp_max=2 * kp_cr)
+    chart = charts.chart_simulated(config, grid=8, duration=1.0, kp_max=2 * kp_cr)
     tau, kp, outcome = chart.data["tau"], chart.data["kp"], chart.data["outcome"]
-    a = plots.agreement(tau, kp, outcome, plots.dimensional_curves(config, tau)["kp_eq24_Nm_per_rad"],
+    a = curves.agreement(tau, kp, outcome, curves.dimensional_curves(config, tau)["kp_eq24_Nm_per_rad"],
                         band=0.05, name="Eq. 24")
     assert a.compared > 30 and a.disagree == 0
     assert main(["chart", "--kind", "dimensional", "--config", str(cfg), "--out", str(tmp_path / "d.png")]) == 0

@@ -1,4 +1,4 @@
-"""The sdfric CLI contract (DESIGN.md section 5): keys, files, exit codes, one-line errors."""
+"""The sdfric CLI contract (docs/design.md, "CLI"): keys, files, exit codes, one-line errors."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from sdfric_ros.cli import main
+from sdfric_ros.cli.main import main
 
 POINT_KEYS = ("name tau kp theta p sigma delta rho vartheta region frictionless_stable df_stable "
               "coulomb_stable x0_cr kp_cr outcome t_rest x_rest envelope r c").split()
@@ -62,7 +62,9 @@ def test_simulate_effective_and_custom_point(capsys):
     assert main(["simulate", "--tau", "2e-3", "--kp", "0.5", "--model", "effective", "--duration", "1",
                  "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
-    assert res["n_reversals"] > 10 and res["outcome"] != "rest"  # linear: decays without sticking
+    # no friction: it decays (convex, r < 1) without ever sticking, still moving after 1 s
+    assert (res["outcome"], res["envelope"], res["n_reversals"], res["n_samples"]) == ("undecided", "convex", 25, 501)
+    assert res["r"] == pytest.approx(0.99670, abs=1e-5)
 
 
 def test_stability_and_boundary_json(capsys):

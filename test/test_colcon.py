@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sdfric_ros import harness
-from sdfric_ros.config import load_config
-from sdfric_ros.simulator import simulate
+from sdfric_ros.ros import harness
+from sdfric_ros.core.config import load_config
+from sdfric_ros.core.simulator import simulate
 
 from conftest import REPO
 
@@ -59,7 +59,7 @@ def test_installed_package_is_the_one_imported(install, domain):
     # the venv's editable install is a plain path entry (editable_mode=compat): the install space's
     # PYTHONPATH (what colcon's setup scripts set) comes first, so the install's modules are the ones run
     env = _env(install, domain)
-    code = "import sdfric_ros, sdfric_ros.nodes.plant as p; print(sdfric_ros.__file__); print(p.__file__)"
+    code = "import sdfric_ros, sdfric_ros.ros.plant as p; print(sdfric_ros.__file__); print(p.__file__)"
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60,
                          cwd=install)  # not the repository: "-c" puts the working directory first
     assert out.returncode == 0, out.stderr

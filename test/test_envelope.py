@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sdfric_ros.envelope import EnvelopeEstimator, TheoryEnvelope, classify, estimate_envelope
+from sdfric_ros.core.envelope import EnvelopeEstimator, classify, estimate_envelope
+from sdfric_ros.core.point_analysis import predicted_envelope
 
 
 def trajectory(amplitudes, half_period=0.05, samples_per_half=40, rng=None, jitter=0.0, noise=0.0,
@@ -105,8 +106,10 @@ def test_incremental_equals_batch_and_is_readable_midway():
         if a is not None:
             seen.append(a)
             est.estimate()  # cheap to read at any time
-    assert est.estimate() == estimate_envelope(t, x)
-    assert len(seen) >= len(amps) - 1
+    final = est.estimate()
+    assert final == estimate_envelope(t, x)
+    assert len(final.amplitudes) == len(amps)
+    assert seen == list(final.amplitudes[:-1])  # the last one is the final standstill, counted once it lasts
     # out-of-order and NaN samples are ignored
     assert est.update(0.0, 1.0) is None and est.update(1e9, float("nan")) is None
 
@@ -119,9 +122,8 @@ def test_final_standstill_counts_as_the_last_extremum():
     assert est.t_rest == pytest.approx(0.1, abs=2e-3) and est.x_rest == pytest.approx(0.32, abs=1e-9)
 
 
-def test_theory_envelope_and_classify_edges():
-    th = TheoryEnvelope(r=1.0, delta=0.02, first_amplitude=0.4)
-    assert th.c == pytest.approx(0.04) and th.envelope == "linear"
+def test_classify_edges():
+    assert classify(1.0, 0.02 * (1.0 + 1.0), 0.4) == ("linear", 0.0)
     assert classify(1.0, -1e-9, 0.4)[0] == "growing"
     assert classify(0.9, 0.0, 0.4)[0] == "convex"
     assert classify(1.0 + 0.05 * 0.04 / 0.4 * 0.999, 0.04, 0.4)[0] == "linear"
@@ -129,8 +131,8 @@ def test_theory_envelope_and_classify_edges():
 
 
 def test_estimator_on_exact_simulation_matches_theory(paper):
-    from sdfric_ros.simulator import simulate
-    from sdfric_ros.stability import characteristic_si, half_cycle_ratio
+    from sdfric_ros.core.simulator import simulate
+    from sdfric_ros.core.stability import characteristic_si, half_cycle_ratio
     for name in "ACDE":
         control = paper.control(paper.point(name))
         run = simulate(paper.disk, control, paper.initial, paper.duration)
@@ -139,4 +141,6 @@ def test_estimator_on_exact_simulation_matches_theory(paper):
         delta = paper.disk.coulomb_friction / control.kp
         assert est.r == pytest.approx(r_theory, abs=2e-3)
         assert est.delta == pytest.approx(delta, rel=1e-2)  # friction identified from the data
-        assert est.envelope == TheoryEnvelope(r_theory, delta, 0.4).envelope
+        th = predicted_envelope(paper.disk, control, 0.4)
+        assert th.r == r_theory and th.c == pytest.approx(delta * (1.0 + r_theory), rel=1e-15)
+        assert est.envelope == th.envelope

@@ -6,7 +6,7 @@ import mpmath
 import numpy as np
 import pytest
 
-from sdfric_ros.exponential import chi, phi1, phi1_array, phi2, phi2_array, psi
+from sdfric_ros.core.exponential import chi, phi1, phi1_array, phi2, phi2_array, psi
 
 Z = [0.0, 1e-14, 1e-9, 1e-6, 1e-4, 1e-3, 0.01, 0.1, 0.5, 0.9, 0.999999, 1.0, 1.2, 3.0, 10.0, 60.0]
 

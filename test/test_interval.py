@@ -8,9 +8,9 @@ import mpmath
 import pytest
 from scipy.integrate import solve_ivp
 
-from sdfric_ros.parameters import DiskParameters
-from sdfric_ros.reference import ode_interval
-from sdfric_ros.simulator import REVERSAL, SLIP, STICK, propagate
+from sdfric_ros.core.parameters import DiskParameters
+from sdfric_ros.core.reference import ode_interval
+from sdfric_ros.core.simulator import REVERSAL, SLIP, STICK, propagate
 
 M, B, FC = 7.58e-5, 1e-4, 1.05e-2
 

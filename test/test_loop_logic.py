@@ -1,4 +1,4 @@
-"""Pure logic of the nodes (sdfric_ros.loop, sdfric_ros.node_params) and the YAML files -- no ROS graph."""
+"""Pure logic of the nodes (sdfric_ros.ros.logic, sdfric_ros.ros.params) and the YAML files -- no ROS graph."""
 
 from __future__ import annotations
 
@@ -10,25 +10,17 @@ import numpy as np
 import pytest
 import yaml
 
-from sdfric_ros.config import load_config
-from sdfric_ros.envelope import estimate_envelope
-from sdfric_ros.loop import (ControllerLogic, DropCounter, Dropped, MonitorLogic, PeriodStats, PlantModel,
+from sdfric_ros.core.config import load_config
+from sdfric_ros.core.envelope import estimate_envelope
+from sdfric_ros.ros.logic import (ControllerLogic, DropCounter, Dropped, MonitorLogic, PeriodStats, PlantModel,
                              check_command, pick_joint, stamp_ns, theory)
-from sdfric_ros.node_params import CONTROLLER, MONITOR, PLANT, SPECS, validate
-from sdfric_ros.parameters import ControlParameters, DiskParameters, InitialState
-from sdfric_ros.simulator import simulate
+from sdfric_ros.ros.params import CONTROLLER, MONITOR, PLANT, SPECS, validate
+from sdfric_ros.core.parameters import ControlParameters, DiskParameters, InitialState
+from sdfric_ros.core.simulator import simulate
 
 from conftest import CONFIG
 
 DISK = DiskParameters(7.58e-5, 1e-4, 1.05e-2)
-
-
-def test_core_modules_do_not_import_rclpy():
-    code = ("import sys, sdfric_ros.loop, sdfric_ros.node_params, sdfric_ros.harness, sdfric_ros.nodes, "
-            "sdfric_ros.analysis, sdfric_ros.envelope, sdfric_ros.simulator; "
-            "print('rclpy' in sys.modules)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "False"
 
 
 @pytest.mark.parametrize("args, kind", [
@@ -209,22 +201,48 @@ def test_point_files_match_table_2_and_load_in_the_cli_config(point):
         {k: v for k, v in base.items() if k not in ("sample_period", "kp")}
 
 
-def test_launch_file_compiles_and_names_the_three_executables():
-    import py_compile
+class _Recorded:
+    """Stands in for a launch / launch_ros class: records how the launch file constructed it."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        self.args, self.kwargs = args, kwargs
+
+
+def _launch_description(monkeypatch):
+    """Run launch/sdfric.launch.py against recording stand-ins of launch and launch_ros (not on this machine)."""
+    import runpy
+    import types
+
     from conftest import REPO
-    path = REPO / "launch" / "sdfric.launch.py"
-    py_compile.compile(str(path), doraise=True)
-    text = path.read_text()
-    for exe in ("plant", "controller", "monitor"):
-        assert f"executable=\"{exe}\"" in text or f"executable='{exe}'" in text
-    assert "use_sim_time" in text and "params_file" in text
+    names = {"launch": ["LaunchDescription"], "launch.actions": ["DeclareLaunchArgument"],
+             "launch.conditions": ["IfCondition"],
+             "launch.substitutions": ["LaunchConfiguration", "PathJoinSubstitution", "PythonExpression"],
+             "launch_ros": [], "launch_ros.actions": ["Node"], "launch_ros.substitutions": ["FindPackageShare"]}
+    for module, classes in names.items():
+        fake = types.ModuleType(module)
+        for cls in classes:
+            setattr(fake, cls, type(cls, (_Recorded,), {}))
+        monkeypatch.setitem(sys.modules, module, fake)
+    return runpy.run_path(str(REPO / "launch" / "sdfric.launch.py"))["generate_launch_description"]()
 
 
-def test_doctests_of_the_node_logic():
-    import doctest
-
-    import sdfric_ros.loop
-    import sdfric_ros.node_params
-    for module in (sdfric_ros.loop, sdfric_ros.node_params):
-        result = doctest.testmod(module)
-        assert result.failed == 0 and result.attempted > 0, module.__name__
+def test_launch_file_starts_the_three_installed_executables_with_one_params_file(monkeypatch):
+    description = _launch_description(monkeypatch)
+    actions = description.args[0]
+    declared = {a.args[0]: a.kwargs["default_value"] for a in actions if type(a).__name__ == "DeclareLaunchArgument"}
+    assert set(declared) == {"params_file", "time_mode", "plant"} and declared["time_mode"] == "sim"
+    default_file = declared["params_file"].args[0]  # share/sdfric_ros/config/sdfric.yaml
+    assert default_file[0].args == ("sdfric_ros",) and default_file[1:] == ["config", "sdfric.yaml"]
+    nodes = {a.kwargs["executable"]: a.kwargs for a in actions if type(a).__name__ == "Node"}
+    assert set(nodes) == {"plant", "controller", "monitor"}
+    from importlib.metadata import distribution
+    scripts = {e.name: e.value for e in distribution("sdfric_ros").entry_points if e.group == "console_scripts"}
+    assert set(nodes) <= set(scripts)  # each launched executable is an installed console script
+    assert all(scripts[exe] == f"sdfric_ros.ros.{exe}:main" for exe in nodes)
+    for exe, kw in nodes.items():
+        assert kw["package"] == "sdfric_ros" and kw["name"] == exe
+        params_file, overrides = kw["parameters"][0], kw["parameters"][1]
+        assert params_file.args == ("params_file",)  # the same file for all three
+        assert overrides["time_mode"].args == ("time_mode",)
+    assert nodes["plant"]["condition"].args[0].args == ("plant",)
+    assert nodes["plant"]["parameters"][2] == {"min_subscribers": 2}  # controller and monitor

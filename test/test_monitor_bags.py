@@ -1,6 +1,6 @@
 """The monitor records the loop: bag = offline simulation, analyze = monitor, replay = analyze, kill safety.
 
-Nodes run as separate processes on an isolated domain (sdfric_ros.harness).
+Nodes run as separate processes on an isolated domain (sdfric_ros.ros.harness).
 """
 
 from __future__ import annotations
@@ -15,10 +15,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sdfric_ros import harness
-from sdfric_ros.bag import decode_joint_state, read_bag
-from sdfric_ros.config import load_config
-from sdfric_ros.simulator import simulate
+from sdfric_ros.ros import harness
+from sdfric_ros.bags import decode_diagnostic_array, decode_joint_state, read_bag
+from sdfric_ros.core.config import load_config
+from sdfric_ros.core.simulator import simulate
 
 from conftest import CONFIG
 
@@ -55,7 +55,12 @@ def test_recorded_lockstep_equals_simulation_and_analyze_equals_monitor(tmp_path
     assert np.max(np.abs(np.array([x_by_stamp[j] for j in range(ref.n_samples)]) - ref.x)) <= 1e-12
     counts = {topic: len(msgs) for topic, msgs in contents.messages.items()}
     assert counts["/effort_controller/commands"] == len(run.commands) == ref.n_samples
-    assert counts["/joint_states"] >= ref.n_samples and counts["/diagnostics"] >= 1
+    plant = run.status["plant: disk_joint"]
+    assert counts["/joint_states"] == ref.n_samples + plant["resends"]  # a re-sent waiting state is recorded too
+    # the last message is the monitor's final status, written after it counted everything received before it
+    last = decode_diagnostic_array(contents.messages["/diagnostics"][-1][1])
+    (final,) = [st for st in last if st["name"] == "monitor: disk_joint"]
+    assert int(final["values"]["bag_messages_received"]) == sum(counts.values()) - 1
     # metadata.yaml counts match the MCAP
     meta = contents.metadata
     assert meta["message_count"] == sum(counts.values())
@@ -84,7 +89,7 @@ def test_replayed_bag_gives_the_monitor_the_analyze_verdict(tmp_path):
         replay = None
         try:
             collector.spin_until(lambda: collector.node.count_subscribers("/joint_states") >= 1, 60, [monitor])
-            replay = harness.start("replay", [sys.executable, "-m", "sdfric_ros.replay", str(bag), "--rate", "0",
+            replay = harness.start("replay", [sys.executable, "-m", "sdfric_ros.ros.replay", str(bag), "--rate", "0",
                                               "--topics", "/joint_states", "/effort_controller/commands",
                                               "--wait-subscribers", "1"], env, tmp_path)
             n = expected["sampling"]["n_samples"]

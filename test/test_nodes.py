@@ -1,4 +1,4 @@
-"""Integration: the nodes as separate processes on an isolated ROS domain (sdfric_ros.harness).
+"""Integration: the nodes as separate processes on an isolated ROS domain (sdfric_ros.ros.harness).
 
 No assertion depends on wall-clock speed except the functional requirement
 that SIGTERM/SIGINT end a node within 1 s.
@@ -12,10 +12,10 @@ import time
 import numpy as np
 import pytest
 
-from sdfric_ros import harness
-from sdfric_ros.config import load_config
-from sdfric_ros.loop import PlantModel, stamp_ns
-from sdfric_ros.simulator import simulate
+from sdfric_ros.ros import harness
+from sdfric_ros.core.config import load_config
+from sdfric_ros.ros.logic import PlantModel, stamp_ns
+from sdfric_ros.core.simulator import simulate
 
 from conftest import CONFIG
 
@@ -187,7 +187,7 @@ def test_each_bad_message_kind_is_survived_and_counted(domain, tmp_path):
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
-    from sdfric_ros.nodes.common import RELIABLE
+    from sdfric_ros.ros.runtime import RELIABLE
     collector = harness.Collector(domain)
     env = harness.ros_env(domain)
     over = {"time_mode": "realtime"}
@@ -360,7 +360,7 @@ def test_two_joint_stand_in_driver_replaces_the_plant(domain, tmp_path):
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
-    from sdfric_ros.nodes.common import RELIABLE
+    from sdfric_ros.ros.runtime import RELIABLE
     config = load_config(CONFIG / "point_A.yaml")
     control = config.control(config.point("point_A"))
     collector = harness.Collector(domain, states=False)

@@ -1,6 +1,7 @@
 """ROS integration: the recorder on a live graph counts every message; replay publishes a bag faithfully.
 
-Each graph runs on its own ROS_DOMAIN_ID in 40..69 with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST.
+Each graph runs on its own ROS_DOMAIN_ID (the locking ``domain`` fixture) with
+ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST.
 """
 
 from __future__ import annotations
@@ -15,20 +16,21 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ros_helpers import PUBLISHER, SUBSCRIBER, rclpy_available, ros_env
-from sdfric_ros.analyze import analyze_bag
-from sdfric_ros.bag import decode_joint_state, read_bag, write_trajectory_bag
-from sdfric_ros.config import load_config
-from sdfric_ros.envelope import estimate_envelope
-from sdfric_ros.simulator import simulate
+from ros_helpers import PUBLISHER, SUBSCRIBER, rclpy_available
+from sdfric_ros.ros.harness import ros_env
+from sdfric_ros.bags.analysis import analyze_bag
+from sdfric_ros.bags import decode_joint_state, read_bag, write_trajectory_bag
+from sdfric_ros.core.config import load_config
+from sdfric_ros.core.envelope import estimate_envelope
+from sdfric_ros.core.simulator import simulate
 
 pytestmark = pytest.mark.skipif(not rclpy_available(), reason="rclpy and the message packages are not installed")
 
 
-def test_recorder_records_every_message_of_a_publisher_in_another_process(tmp_path):
-    env = ros_env(61)
+def test_recorder_records_every_message_of_a_publisher_in_another_process(tmp_path, domain):
+    env = ros_env(domain)
     n = 3000
-    rec = subprocess.Popen([sys.executable, "-m", "sdfric_ros.recorder", "--ros-args", "-p", f"bag_dir:={tmp_path}",
+    rec = subprocess.Popen([sys.executable, "-m", "sdfric_ros.ros.recorder", "--ros-args", "-p", f"bag_dir:={tmp_path}",
                             "-p", "record_topics:=['/joint_states', '/diagnostics']", "-p", "flush_period:=0.25"],
                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -53,39 +55,41 @@ def test_recorder_records_every_message_of_a_publisher_in_another_process(tmp_pa
     assert a.n_messages == n and a.sampling["dt_mean"] == pytest.approx(0.002)
 
 
-def test_recorder_parameters_and_unwritable_bag_dir_in_a_node(tmp_path, monkeypatch):
+def test_recorder_parameters_and_unwritable_bag_dir_in_a_node(tmp_path, monkeypatch, domain):
     import rclpy
     from rclpy.context import Context
     from rclpy.parameter import Parameter
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
 
-    from sdfric_ros.recorder import RECORDING_PARAMETERS, BagRecorder, declare_recording_parameters
+    from sdfric_ros.ros.node import ParameterizedNode
+    from sdfric_ros.ros.params import RECORDING, SPECS
+    from sdfric_ros.ros.recorder import BagRecorder
 
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     blocker = tmp_path / "a_file"
     blocker.write_text("not a directory")
     ctx = Context()
-    rclpy.init(context=ctx, domain_id=62)
+    rclpy.init(context=ctx, domain_id=domain)
+    nodes = []
+
+    def node(name: str, **overrides):
+        n = ParameterizedNode(name, RECORDING, context=ctx,
+                              parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
+        nodes.append(n)
+        return n
     try:
-        plain = rclpy.create_node("plain_monitor", context=ctx)
-        declare_recording_parameters(plain)
-        declare_recording_parameters(plain)  # idempotent
-        assert {n: plain.get_parameter(n).value for n in RECORDING_PARAMETERS} == {
-            n: d for n, (d, _) in RECORDING_PARAMETERS.items()}
-        assert plain.describe_parameter("record").read_only
+        plain = node("plain_monitor")
+        assert {n: plain.get_parameter(n).value for n in RECORDING} == {n: SPECS[n].default for n in RECORDING}
+        assert all(plain.describe_parameter(n).read_only for n in RECORDING)
         assert BagRecorder.from_parameters(plain) is None  # record defaults to false
-        node = rclpy.create_node("monitor", context=ctx, parameter_overrides=[
-            Parameter("record", value=True), Parameter("bag_dir", value=str(blocker))])
         errors = []
-        rec = BagRecorder.from_parameters(node, on_error=errors.append)
+        rec = BagRecorder.from_parameters(node("monitor", record=True, bag_dir=str(blocker)), on_error=errors.append)
         assert rec is not None and rec.writer is None and len(errors) == 1
         status = rec.status()
         assert status["recording"] == "false" and "cannot be written" in status["bag_error"]
         rec.close()  # harmless
-        ok = rclpy.create_node("monitor2", context=ctx, parameter_overrides=[
-            Parameter("record", value=True), Parameter("bag_dir", value=str(tmp_path / "bags")),
-            Parameter("compression", value="none")])
-        from rclpy.qos import QoSProfile, ReliabilityPolicy
-        from sensor_msgs.msg import JointState
+        ok = node("monitor2", record=True, bag_dir=str(tmp_path / "bags"), compression="none")
         ok.create_publisher(JointState, "/joint_states", QoSProfile(depth=7, reliability=ReliabilityPolicy.BEST_EFFORT))
         rec2 = BagRecorder.from_parameters(ok)
         assert rec2.error is None and rec2.status()["recording"] == "true"
@@ -97,24 +101,24 @@ def test_recorder_parameters_and_unwritable_bag_dir_in_a_node(tmp_path, monkeypa
         # the publisher's QoS as the graph reports it (DDS does not carry history/depth), as rosbag2 records it
         assert offered["/joint_states"][0]["reliability"] == "best_effort"
         assert offered["/diagnostics"][0]["reliability"] == "reliable"  # no publisher: the default
-        for n in (plain, node, ok):
-            n.destroy_node()
     finally:
+        for n in nodes:
+            n.destroy_node()
         rclpy.shutdown(context=ctx)
 
 
-def test_replay_publishes_every_message_and_a_subscriber_gets_the_analyze_verdict(tmp_path):
+def test_replay_publishes_every_message_and_a_subscriber_gets_the_analyze_verdict(tmp_path, domain):
     cfg = load_config()
     pt = cfg.point("A")
     run = simulate(cfg.disk, cfg.control(pt), cfg.initial, cfg.duration)
     bag = write_trajectory_bag(tmp_path, run.t, run.x, run.v, run.u, name="a",
                                parameters={"kp": pt.kp, "sample_period": pt.sample_period})
-    env = ros_env(63)
+    env = ros_env(domain)
     sub = subprocess.Popen([sys.executable, "-c", SUBSCRIBER, str(run.n_samples)], env=env, stdout=subprocess.PIPE,
                            stderr=subprocess.PIPE, text=True)
     try:
         assert sub.stdout.readline().strip() == "ready"
-        rep = subprocess.run([sys.executable, "-m", "sdfric_ros.replay", str(bag), "--rate", "10", "--clock",
+        rep = subprocess.run([sys.executable, "-m", "sdfric_ros.ros.replay", str(bag), "--rate", "10", "--clock",
                               "--wait-subscribers", "1", "--wait-timeout", "120"], env=env, capture_output=True,
                              text=True, timeout=300)
         assert rep.returncode == 0, rep.stderr
@@ -134,19 +138,19 @@ def test_replay_publishes_every_message_and_a_subscriber_gets_the_analyze_verdic
     assert live.r == pytest.approx(offline.r, rel=1e-12) and live.c == pytest.approx(offline.c, rel=1e-12)
 
 
-def test_replay_bad_input_is_one_line(tmp_path):
-    env = ros_env(64)
+def test_replay_bad_input_is_one_line(tmp_path, domain):
+    env = ros_env(domain)
     for argv, words in ((["/no/such/bag"], "does not exist"), ([str(tmp_path), "--rate", "-2"], "--rate")):
-        r = subprocess.run([sys.executable, "-m", "sdfric_ros.replay", *argv], env=env, capture_output=True,
+        r = subprocess.run([sys.executable, "-m", "sdfric_ros.ros.replay", *argv], env=env, capture_output=True,
                            text=True, timeout=120)
         assert r.returncode == 2 and r.stderr.startswith("replay: error: ") and r.stderr.count("\n") == 1, r.stderr
         assert words in r.stderr
 
 
-def test_sigkilled_recorder_keeps_everything_older_than_flush_period(tmp_path):
-    env = ros_env(65)
+def test_sigkilled_recorder_keeps_everything_older_than_flush_period(tmp_path, domain):
+    env = ros_env(domain)
     n = 1500
-    rec = subprocess.Popen([sys.executable, "-m", "sdfric_ros.recorder", "--ros-args", "-p", f"bag_dir:={tmp_path}",
+    rec = subprocess.Popen([sys.executable, "-m", "sdfric_ros.ros.recorder", "--ros-args", "-p", f"bag_dir:={tmp_path}",
                             "-p", "record_topics:=['/joint_states']", "-p", "flush_period:=0.1"],
                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:

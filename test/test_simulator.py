@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from sdfric_ros.parameters import ControlParameters, DiskParameters, InitialState
-from sdfric_ros.reference import ode_interval, simulate_ode
-from sdfric_ros.simulator import REVERSAL, SLIP, STICK, simulate
-from sdfric_ros.stability import transition_matrix
+from sdfric_ros.core.parameters import ControlParameters, DiskParameters, InitialState
+from sdfric_ros.core.reference import ode_interval, simulate_ode
+from sdfric_ros.core.simulator import REVERSAL, SLIP, STICK, simulate
+from sdfric_ros.core.stability import transition_matrix
 
 
 @pytest.mark.parametrize("name", list("ACDEF"))
@@ -114,7 +114,7 @@ def test_dense_output_passes_through_samples_and_events(paper):
 
 
 def test_effective_model_is_linear_and_matches_eigenvalue_decay(paper):
-    from sdfric_ros.stability import characteristic_si, effective_disk
+    from sdfric_ros.core.stability import characteristic_si, effective_disk
     disk = effective_disk(paper.disk, 32.4593)
     assert disk.viscous_damping == pytest.approx(1e-4 + 4.1187e-4, rel=1e-4) and disk.coulomb_friction == 0
     control = paper.control(paper.point("A"))

@@ -8,9 +8,9 @@ import mpmath
 import numpy as np
 import pytest
 
-from sdfric_ros import stability as st
-from sdfric_ros.parameters import ControlParameters, DiskParameters, InitialState
-from sdfric_ros.simulator import simulate
+from sdfric_ros.core import stability as st
+from sdfric_ros.core.parameters import ControlParameters, DiskParameters, InitialState
+from sdfric_ros.core.simulator import simulate
 
 THETAS = [1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 0.1, 0.5, 1.0, 2.0, 5.0, 10.0]
 
@@ -105,7 +105,7 @@ def test_self_consistent_v_reproduces_table1(paper):
 
 
 def test_paper_claims_at_points(paper):
-    from sdfric_ros.analysis import analyse_point
+    from sdfric_ros.core.point_analysis import analyse_point
     rows = {p.name: analyse_point(paper, p) for p in paper.points.values()}
     for name in "ACE":
         assert rows[name]["envelope"] == "concave" and rows[name]["outcome"] == "rest"
@@ -174,9 +174,9 @@ def test_undamped_disk_is_always_frictionless_unstable():
 
 
 def test_self_consistent_v_changes_the_df_verdicts(tmp_path):
-    # DESIGN.md section 3: with V = x0 omega_d recomputed per point the DF verdict at B and C flips
-    from sdfric_ros.analysis import analyse_point
-    from sdfric_ros.config import default_config_path, load_config
+    # docs/design.md, "Physics and the paper's errata": with V = x0 omega_d recomputed per point the DF verdict at B and C flips
+    from sdfric_ros.core.point_analysis import analyse_point
+    from sdfric_ros.core.config import default_config_path, load_config
     text = default_config_path().read_text().replace("velocity_amplitude: 32.4593",
                                                      "velocity_amplitude: self_consistent")
     cfg_path = tmp_path / "sc.yaml"

@@ -1,0 +1,319 @@
+"""A bag's verdict: the envelope of one joint's recorded trajectory, its theory and whether they agree.
+
+:func:`analyze_bag` reads a rosbag2 MCAP bag (directory or bare ``.mcap``;
+ours, ``ros2 bag record -s mcap``, ``rosbags``...), extracts one joint with the
+CDR parser of :mod:`sdfric_ros.bags.cdr` and runs the monitor's estimator
+(:func:`sdfric_ros.core.envelope.estimate_envelope`) on the header stamps.
+With the loop parameters -- recorded in the bag's own /diagnostics
+(:data:`sdfric_ros.core.diagnostics.LOOP_PARAMETERS`, as the monitor publishes
+them) or given as a config -- it adds the theory
+(:func:`sdfric_ros.core.point_analysis.analytic` and
+:func:`~sdfric_ros.core.point_analysis.predicted_envelope`) and the agreement.
+A bag cut short is analysed up to its last complete chunk and marked truncated.
+
+The text report and the plot are the CLI's (:mod:`sdfric_ros.cli.analyze`).
+
+Examples
+--------
+>>> import tempfile
+>>> from sdfric_ros.core.config import load_config
+>>> from sdfric_ros.core.simulator import simulate
+>>> from sdfric_ros.bags.writer import write_trajectory_bag
+>>> paper = load_config(); a = paper.point("A")
+>>> run = simulate(paper.disk, paper.control(a), paper.initial, 5.0)
+>>> with tempfile.TemporaryDirectory() as d:
+...     bag = write_trajectory_bag(d, run.t, run.x, run.v, run.u)
+...     result = analyze_bag(bag, config=paper.source, point="A")
+>>> str(result.estimate.envelope), result.agrees, round(result.as_dict()["fc"], 4)
+('concave', True, 0.0105)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TypedDict
+
+import numpy as np
+
+from sdfric_ros.bags.cdr import JointSeries, decode_diagnostic_array, joint_names, joint_series
+from sdfric_ros.bags.interfaces import DIAGNOSTIC_ARRAY, JOINT_STATE
+from sdfric_ros.bags.reader import BagContents, read_bag
+from sdfric_ros.core.config import load_config
+from sdfric_ros.core.contracts import DECIDED_ENVELOPES, TABLE1_VELOCITY_AMPLITUDE
+from sdfric_ros.core.diagnostics import LOOP_PARAMETERS, TEXT_PARAMETERS, from_text, parameter_key
+from sdfric_ros.core.envelope import EnvelopeEstimate, estimate_envelope
+from sdfric_ros.core.errors import BagError, UsageError
+from sdfric_ros.core.parameters import ControlParameters, DiskParameters
+from sdfric_ros.core.point_analysis import analytic, finite_or_none, predicted_envelope
+
+__all__ = ["DEFAULT_JOINT", "THEORY_INPUTS", "SamplingStatistics", "AnalyzeResult", "BagAnalysis",
+           "sampling_statistics", "diagnostics_parameters", "config_parameters", "pick_topic", "theory_of",
+           "analyze_bag"]
+
+DEFAULT_JOINT = "disk_joint"
+#: The loop parameters without which there is no theory.
+THEORY_INPUTS = ("kp", "sample_period", "inertia", "viscous_damping", "coulomb_friction")
+
+
+class SamplingStatistics(TypedDict):
+    """Sampling periods of the header stamps [s]."""
+
+    n_samples: int
+    dt_mean: float | None
+    dt_min: float | None
+    dt_max: float | None
+    dt_jitter: float | None
+    non_increasing: int
+
+
+class AnalyzeResult(TypedDict):
+    """``sdfric analyze --json``."""
+
+    path: str
+    topic: str
+    joint: str
+    n_messages: int
+    truncated: bool
+    truncation: str | None
+    envelope: str
+    r: float | None
+    c: float | None
+    q: float | None
+    limit_cycle_amplitude: float | None
+    delta: float | None
+    kp: float | None
+    fc: float | None
+    t_rest: float | None
+    x_rest: float | None
+    n_amplitudes: int
+    setpoint: float
+    sampling: SamplingStatistics
+    parameters_source: str | None
+    parameters: dict
+    theory: dict | None
+    agrees: bool | None
+
+
+def sampling_statistics(t: np.ndarray) -> SamplingStatistics:
+    """Sampling-period statistics of the stamps [s]: mean, min, max, jitter (standard deviation).
+
+    >>> sampling_statistics(np.array([0.0, 1e-3, 3e-3]))["dt_max"]
+    0.002
+    """
+    out: SamplingStatistics = {"n_samples": int(t.size), "dt_mean": None, "dt_min": None, "dt_max": None,
+                               "dt_jitter": None, "non_increasing": 0}
+    if t.size >= 2:
+        dt = np.diff(t)
+        out.update(dt_mean=float(np.mean(dt)), dt_min=float(np.min(dt)), dt_max=float(np.max(dt)),
+                   dt_jitter=float(np.std(dt)), non_increasing=int(np.sum(dt <= 0.0)))
+    return out
+
+
+def diagnostics_parameters(bag: BagContents) -> dict[str, object]:
+    """Loop parameters from the recorded DiagnosticArray messages (the latest value of each key wins).
+
+    Tolerant: statuses of any name, keys matched on their last ``.``/``/`` component,
+    a value's leading number is used (units after it are fine), values without one are
+    ignored (``joint_name`` is kept as text).
+    """
+    found: dict[str, object] = {}
+    for topic, info in bag.topics.items():
+        if info.msgtype != DIAGNOSTIC_ARRAY:
+            continue
+        for _, d in bag.messages.get(topic, []):
+            try:
+                statuses = decode_diagnostic_array(d)
+            except ValueError:
+                continue
+            for st in statuses:
+                for key, value in st["values"].items():
+                    k = parameter_key(key)
+                    if k in TEXT_PARAMETERS and value:
+                        found[k] = value
+                    elif k in LOOP_PARAMETERS:
+                        number = from_text(value, tolerant=True)
+                        if number is not None:
+                            found[k] = number
+    return found
+
+
+def config_parameters(path: str, point: str | None) -> dict[str, object]:
+    """The loop parameters of a config file (``paper.yaml`` with ``point``, or a ROS params file).
+
+    Raises
+    ------
+    InputError
+        The file is unusable, the point unknown, or several points and none chosen.
+    """
+    cfg = load_config(path)
+    out: dict[str, object] = {"inertia": cfg.disk.inertia, "viscous_damping": cfg.disk.viscous_damping,
+                              "coulomb_friction": cfg.disk.coulomb_friction, "setpoint": cfg.setpoint,
+                              "initial_position": cfg.initial.position}
+    if isinstance(cfg.velocity_amplitude, float):
+        out["velocity_amplitude"] = cfg.velocity_amplitude
+    if point is not None:
+        chosen = cfg.point(point)
+    elif len(cfg.points) == 1:
+        chosen = next(iter(cfg.points.values()))
+    elif cfg.points:
+        raise UsageError(f"--config {path!r} has points {', '.join(cfg.points)}: choose one with --point")
+    else:
+        chosen = None
+    if chosen is not None:
+        out.update(kp=chosen.kp, sample_period=chosen.sample_period)
+    return out
+
+
+def pick_topic(bag: BagContents, topic: str | None) -> str:
+    """The JointState topic to analyse: ``topic``, the bag's only one, or ``/joint_states``."""
+    js = [t for t, i in bag.topics.items() if i.msgtype == JOINT_STATE]
+    if topic is not None:
+        if topic not in bag.topics:
+            raise BagError(f"--topic {topic!r} is not in the bag: topics {', '.join(bag.topics) or 'none'}")
+        if bag.topics[topic].msgtype != JOINT_STATE:
+            raise BagError(f"--topic {topic!r} has type {bag.topics[topic].msgtype}: a {JOINT_STATE} is needed")
+        return topic
+    if not js:
+        raise BagError(f"bag {str(bag.path)!r} has no {JOINT_STATE} topic: topics "
+                       f"{', '.join(f'{t} ({i.msgtype})' for t, i in bag.topics.items()) or 'none'}")
+    if len(js) > 1:
+        if "/joint_states" in js:
+            return "/joint_states"
+        raise BagError(f"bag has several JointState topics ({', '.join(js)}): choose one with --topic")
+    return js[0]
+
+
+def _pick_joint(messages: list[tuple[int, bytes]], topic: str, joint: str | None, recorded: object) -> str:
+    if joint is not None:
+        return joint
+    seen = joint_names(messages)
+    if isinstance(recorded, str) and recorded in seen:
+        return recorded
+    if len(seen) == 1:
+        return seen[0]
+    if DEFAULT_JOINT in seen:
+        return DEFAULT_JOINT
+    raise BagError(f"topic {topic!r} has joints {', '.join(seen) or 'none'}: choose one with --joint")
+
+
+def theory_of(params: dict, estimate: EnvelopeEstimate, x_first: float, setpoint: float,
+              measured_dt: float | None) -> tuple[dict | None, bool | None]:
+    """The theory for recorded parameters and whether the measured envelope agrees (None: undecided).
+
+    The predicted envelope is classified from the measured first amplitude (or ``|x0 - x_d|``).
+    """
+    if not all(isinstance(params.get(k), float) for k in THEORY_INPUTS):
+        return None, None
+    disk = DiskParameters(params["inertia"], params["viscous_damping"], params["coulomb_friction"])
+    control = ControlParameters(params["sample_period"], params["kp"], setpoint)
+    x0 = float(params["initial_position"]) - setpoint if isinstance(params.get("initial_position"), float) \
+        else x_first - setpoint
+    theory: dict = dict(analytic("bag", disk, control, x0, params.get("velocity_amplitude",
+                                                                      TABLE1_VELOCITY_AMPLITUDE)))
+    first = estimate.amplitudes[0] if estimate.amplitudes else x0
+    predicted = predicted_envelope(disk, control, first)
+    agrees = None
+    if math.isfinite(predicted.c):
+        theory.update({"envelope": predicted.envelope, "r": finite_or_none(predicted.r),
+                       "c": finite_or_none(predicted.c), "q": finite_or_none(predicted.q)})
+        if estimate.envelope in DECIDED_ENVELOPES:
+            agrees = predicted.envelope == estimate.envelope
+    else:
+        theory.update({"envelope": None, "r": None, "c": None, "q": None})
+    theory["delta"] = finite_or_none(predicted.delta)
+    if measured_dt is not None:
+        theory["sample_period_measured"] = measured_dt
+    return theory, agrees
+
+
+@dataclass
+class BagAnalysis:
+    """Everything ``sdfric analyze`` reports (:meth:`as_dict` is its ``--json``)."""
+
+    path: str
+    topic: str
+    joint: str
+    n_messages: int
+    truncated: bool
+    truncation: str
+    estimate: EnvelopeEstimate
+    sampling: SamplingStatistics
+    setpoint: float
+    parameters: dict = field(default_factory=dict)
+    parameters_source: str | None = None
+    theory: dict | None = None
+    agrees: bool | None = None
+    series: JointSeries | None = None
+
+    @property
+    def kp(self) -> float | None:
+        kp = self.parameters.get("kp")
+        return float(kp) if isinstance(kp, float) else None
+
+    def as_dict(self) -> AnalyzeResult:
+        e = self.estimate
+        kp = self.kp
+        return {"path": self.path, "topic": self.topic, "joint": self.joint, "n_messages": self.n_messages,
+                "truncated": self.truncated, "truncation": self.truncation or None,
+                "envelope": e.envelope, "r": finite_or_none(e.r), "c": finite_or_none(e.c),
+                "q": finite_or_none(e.q), "limit_cycle_amplitude": finite_or_none(e.limit_cycle_amplitude),
+                "delta": finite_or_none(e.delta), "kp": kp,
+                "fc": finite_or_none(e.friction(kp)) if kp is not None else None,
+                "t_rest": finite_or_none(e.t_rest), "x_rest": finite_or_none(e.x_rest),
+                "n_amplitudes": len(e.amplitudes), "setpoint": self.setpoint, "sampling": self.sampling,
+                "parameters_source": self.parameters_source, "parameters": self.parameters,
+                "theory": self.theory, "agrees": self.agrees}
+
+
+def analyze_bag(path: str | Path, *, topic: str | None = None, joint: str | None = None,
+                config: str | None = None, point: str | None = None) -> BagAnalysis:
+    """Read a bag and estimate the envelope of one joint.
+
+    Parameters
+    ----------
+    path : path-like
+        A bag directory or a ``.mcap`` file.
+    topic, joint : str, optional
+        The JointState topic and joint (defaults: see :func:`pick_topic`; the recorded
+        ``joint_name``, the only joint, or ``disk_joint``).
+    config, point : str, optional
+        Loop parameters from a config file (they override the recorded ones).
+
+    Returns
+    -------
+    BagAnalysis
+
+    Raises
+    ------
+    InputError
+        An unusable bag, topic, joint or config (:class:`BagError`, :class:`ConfigError`...).
+    """
+    if point is not None and config is None:
+        raise UsageError(f"--point {point!r} needs --config FILE (the points are a config's)")
+    bag = read_bag(path, types=(JOINT_STATE, DIAGNOSTIC_ARRAY))
+    name = pick_topic(bag, topic)
+    messages = bag.messages.get(name, [])
+    if not messages:
+        why = f" (truncated: {bag.truncation})" if bag.truncated else ""
+        raise BagError(f"topic {name!r} of bag {str(bag.path)!r} holds no complete message{why}")
+    params = diagnostics_parameters(bag)
+    source = "diagnostics" if any(k in params for k in LOOP_PARAMETERS) else None
+    if config is not None:
+        params.update(config_parameters(config, point))
+        source = f"config {config}"
+    joint = _pick_joint(messages, name, joint, params.get("joint_name"))
+    series = joint_series(messages, joint)
+    if series.t.size == 0:
+        raise BagError(f"--joint {joint!r} is not in topic {name!r}: joints "
+                       f"{', '.join(joint_names(messages)) or 'none'}")
+    setpoint = float(params["setpoint"]) if isinstance(params.get("setpoint"), float) else 0.0
+    # the monitor's estimator settings, when it recorded them, so that both give the same verdict
+    settings = {k: float(params[k]) for k in ("hysteresis", "rest_time")
+                if isinstance(params.get(k), float) and params[k] > 0.0}
+    estimate = estimate_envelope(series.t, series.x, setpoint=setpoint, **settings)
+    sampling = sampling_statistics(series.t)
+    theory, agrees = theory_of(params, estimate, float(series.x[0]), setpoint, sampling["dt_mean"])
+    return BagAnalysis(str(bag.path), name, joint, len(messages), bag.truncated, bag.truncation, estimate,
+                       sampling, setpoint, dict(params), source, theory, agrees, series)

@@ -1,0 +1,385 @@
+"""Write rosbag2 MCAP bags on a thread of their own: what ``ros2 bag record -s mcap`` writes in Jazzy.
+
+Format (docs/design.md, "Bag contract"): a new directory
+``<bag_dir>/rosbag2_YYYY_MM_DD-HH_MM_SS[_N]`` (never an existing one) holding
+``<name>_0.mcap`` and ``metadata.yaml`` (version 9, per-topic counts,
+``offered_qos_profiles`` and ``type_description_hash``); MCAP profile
+``ros2``, one ``ros2msg`` schema per type with the full concatenated
+definition (:mod:`sdfric_ros.bags.interfaces`), ``cdr`` channels with
+``offered_qos_profiles`` and ``topic_type_hash`` metadata, zstd or plain
+chunks with message indexes, statistics and the ``rosbag2`` metadata record.
+
+Durability: the writer thread finishes the open chunk at least every
+``flush_period`` seconds (and whenever it exceeds ``chunk_size``) and flushes
+it to the OS with a ``metadata.yaml`` describing exactly the flushed part.  A
+SIGKILL therefore loses at most the last ``flush_period`` of messages; the MCAP
+reads up to its last complete chunk.  :meth:`BagWriter.close` writes the
+summary and the final metadata.  I/O errors (disk full) never propagate into
+:meth:`BagWriter.write`: they are stored in :attr:`BagWriter.error` and passed
+to ``on_error``.
+
+Examples
+--------
+>>> import tempfile
+>>> from sdfric_ros.bags.cdr import JointStateSample, encode_joint_state
+>>> from sdfric_ros.bags.interfaces import JOINT_STATE
+>>> from sdfric_ros.bags.reader import read_bag
+>>> with tempfile.TemporaryDirectory() as d:
+...     with BagWriter(d, compression="none") as w:
+...         w.add_topic("/joint_states", JOINT_STATE)
+...         for k in range(3):
+...             cdr = encode_joint_state(JointStateSample(k * 0.002, ("disk_joint",), (0.4,), (0.0,), (0.0,)))
+...             _ = w.write("/joint_states", cdr, k * 2_000_000)
+...     bag = read_bag(w.path)
+...     [t.count for t in bag.topics.values()], bag.truncated
+([3], False)
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import math
+import os
+import queue
+import threading
+import time
+from dataclasses import dataclass
+from enum import Enum
+from pathlib import Path
+from typing import Callable, NamedTuple, Sequence
+
+import yaml
+
+from sdfric_ros.bags.cdr import encode_diagnostic_array, joint_state_encoder
+from sdfric_ros.bags.interfaces import DIAGNOSTIC_ARRAY, JOINT_STATE, message_definition, type_description_hash
+from sdfric_ros.bags.metadata import (RELIABLE, BagInfo, FileRecord, QosProfile, TopicRecord, bag_info, qos_yaml,
+                                      write_metadata)
+from sdfric_ros.bags.records import COMPRESSIONS, McapFile
+from sdfric_ros.core.diagnostics import to_text
+from sdfric_ros.core.errors import BagError, BagWriteError
+
+__all__ = ["BagWriter", "new_bag_dir", "write_trajectory_bag"]
+
+
+def new_bag_dir(parent: Path, name: str | None) -> Path:
+    """Create a bag directory under ``parent`` that did not exist before.
+
+    Parameters
+    ----------
+    parent : Path
+    name : str, optional
+        The name; default ``rosbag2_YYYY_MM_DD-HH_MM_SS``.  ``_1``, ``_2``... are appended on clashes.
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    BagError
+        No free name.
+    """
+    base = name or _dt.datetime.now().strftime("rosbag2_%Y_%m_%d-%H_%M_%S")
+    for k in range(10000):
+        candidate = parent / (base if k == 0 else f"{base}_{k}")
+        try:
+            candidate.mkdir()
+            return candidate
+        except FileExistsError:
+            continue
+    raise BagError(f"bag_dir {str(parent)!r}: no free bag name {base}_N")
+
+
+@dataclass
+class _Channel:
+    id: int
+    topic: str
+    msgtype: str
+    schema_id: int
+    qos: tuple[QosProfile, ...]
+    type_hash: str
+    count: int = 0  # messages in flushed chunks
+
+
+# --- what the caller's thread hands to the writer thread ------------------------------------------
+
+class _NewTopic(NamedTuple):
+    channel: _Channel
+    definition: str | None  # the schema text, if this topic's type is new to the bag
+
+
+class _Message(NamedTuple):  # a tuple: cheap to make on the caller's hot path
+    channel_id: int
+    log_time: int
+    publish_time: int
+    data: bytes
+
+
+class _Control(Enum):
+    FLUSH = "flush"
+    STOP = "stop"
+
+
+_Item = _NewTopic | _Message | _Control
+
+
+class BagWriter:
+    """Record serialized (CDR) messages into a new rosbag2 MCAP bag under ``bag_dir``.
+
+    Parameters
+    ----------
+    bag_dir : path-like
+        The parent folder; created if missing.  Each writer makes a new, timestamped bag
+        directory in it and never reuses an existing one.
+    name : str, optional
+        The bag directory's name instead of the timestamp (still never overwritten).
+    compression : {"zstd", "none"}
+        Chunk compression.
+    chunk_size : int
+        Uncompressed bytes per chunk before it is written.
+    flush_period : float
+        The open chunk is written and flushed at least this often [s]; after a SIGKILL at most
+        this much data is lost.
+    on_error : callable, optional
+        Called once, from the writer thread, with the :class:`BagWriteError` when writing fails
+        (disk full...); later writes are dropped and counted in :attr:`dropped`.
+
+    Raises
+    ------
+    BagError
+        ``bag_dir`` cannot be created or written, or a setting is out of range.
+
+    Notes
+    -----
+    :meth:`write` only enqueues, so a slow disk never blocks the caller.
+    """
+
+    def __init__(self, bag_dir: str | os.PathLike, *, name: str | None = None, compression: str = "zstd",
+                 chunk_size: int = 1024 * 1024, flush_period: float = 1.0,
+                 on_error: Callable[[BagWriteError], None] | None = None) -> None:
+        if compression not in COMPRESSIONS:
+            raise BagError(f"compression = {compression!r} is not allowed: allowed {', '.join(COMPRESSIONS)}")
+        if not (isinstance(chunk_size, int) and chunk_size > 0):
+            raise BagError(f"chunk_size = {chunk_size!r} must be a positive integer [bytes]")
+        if not (isinstance(flush_period, (int, float)) and math.isfinite(flush_period) and flush_period > 0):
+            raise BagError(f"flush_period = {flush_period!r} must be a positive number of seconds")
+        parent = Path(bag_dir)
+        if parent.exists() and not parent.is_dir():
+            raise BagError(f"bag_dir {str(parent)!r} cannot be written: it is a file, not a directory")
+        try:
+            parent.mkdir(parents=True, exist_ok=True)
+            self.path: Path = new_bag_dir(parent, name)
+            self.mcap_path: Path = self.path / f"{self.path.name}_0.mcap"
+            self._fh = open(self.mcap_path, "xb")
+        except OSError as exc:
+            raise BagError(f"bag_dir {str(parent)!r} cannot be written: {exc.strerror or exc}") from None
+        self.compression = compression
+        self.chunk_size = chunk_size
+        self.flush_period = float(flush_period)
+        self.on_error = on_error
+        self.error: BagWriteError | None = None
+        self.dropped = 0
+        self._channels: dict[str, _Channel] = {}
+        self._schemas: dict[str, int] = {}
+        self._lock = threading.Lock()
+        self._queue: queue.SimpleQueue[_Item] = queue.SimpleQueue()
+        self._closed = False
+        self._file = McapFile(self._fh, compression, chunk_size, _library())
+        self._thread = threading.Thread(target=self._run, name=f"bag-writer:{self.path.name}", daemon=True)
+        self._thread.start()
+
+    # -- public API -----------------------------------------------------------------------------------
+    def add_topic(self, topic: str, msgtype: str, qos: Sequence[QosProfile] = (RELIABLE,), *,
+                  definition: str | None = None) -> None:
+        """Register a topic (once); its type's definition comes from the installed .msg files."""
+        with self._lock:
+            if topic in self._channels:
+                if self._channels[topic].msgtype != msgtype:
+                    raise BagError(f"topic {topic!r} is already recorded as {self._channels[topic].msgtype}")
+                return
+            text = definition if definition is not None else message_definition(msgtype)
+            sid = self._schemas.get(msgtype)
+            new_schema = sid is None
+            if new_schema:
+                sid = self._schemas[msgtype] = len(self._schemas) + 1
+            ch = _Channel(len(self._channels) + 1, topic, msgtype, sid, tuple(qos), type_description_hash(msgtype))
+            self._channels[topic] = ch
+            self._queue.put(_NewTopic(ch, text if new_schema else None))
+
+    def write(self, topic: str, data: bytes, log_time: int, publish_time: int | None = None) -> bool:
+        """Enqueue one serialized message (times in ns); False if the writer has failed or closed."""
+        if self.error is not None or self._closed:
+            self.dropped += 1
+            return False
+        ch = self._channels.get(topic)
+        if ch is None:
+            raise BagError(f"topic {topic!r} was not added to the bag (add_topic first)")
+        self._queue.put(_Message(ch.id, log_time, log_time if publish_time is None else publish_time, data))
+        return True
+
+    def flush(self) -> None:
+        """Ask the writer thread to write the open chunk now (returns immediately)."""
+        self._queue.put(_Control.FLUSH)
+
+    def close(self, timeout: float | None = None) -> None:
+        """Write everything queued, the MCAP summary and the final metadata.yaml; idempotent."""
+        if not self._closed:
+            self._closed = True
+            self._queue.put(_Control.STOP)
+        self._thread.join(timeout)
+
+    @property
+    def message_counts(self) -> dict[str, int]:
+        """Messages per topic written to disk so far (flushed chunks)."""
+        return {t: c.count for t, c in self._channels.items()}
+
+    def __enter__(self) -> "BagWriter":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- writer thread ---------------------------------------------------------------------------------
+    def _run(self) -> None:
+        by_id: dict[int, _Channel] = {}
+        deadline = time.monotonic() + self.flush_period
+        try:
+            while True:
+                try:
+                    item = self._queue.get(timeout=max(0.0, deadline - time.monotonic()))
+                except queue.Empty:
+                    item = _Control.FLUSH
+                if item is _Control.STOP:
+                    break
+                self._handle(item, by_id)
+                if item is _Control.FLUSH or time.monotonic() >= deadline:
+                    self._flush_to_disk(by_id)
+                    deadline = time.monotonic() + self.flush_period
+            self._drain(by_id)
+            self._finish(by_id)
+        except Exception as exc:  # noqa: BLE001 -- any failure is reported, never raised into the caller
+            self._fail(exc)
+
+    def _handle(self, item: _Item, by_id: dict[int, _Channel]) -> None:
+        f = self._file
+        if isinstance(item, _Message):
+            f.add_message(item.channel_id, item.log_time, item.publish_time, item.data)
+        elif isinstance(item, _NewTopic):
+            ch = item.channel
+            by_id[ch.id] = ch
+            if item.definition is not None:
+                f.add_schema(ch.schema_id, ch.msgtype, item.definition)
+            f.add_channel(ch.id, ch.schema_id, ch.topic, qos_yaml(ch.qos), ch.type_hash)
+
+    def _drain(self, by_id: dict[int, _Channel]) -> None:
+        """Write what was queued before close()."""
+        while True:
+            try:
+                item = self._queue.get_nowait()
+            except queue.Empty:
+                return
+            if not isinstance(item, _Control):
+                self._handle(item, by_id)
+
+    def _finish(self, by_id: dict[int, _Channel]) -> None:
+        self._file.finish_chunk()
+        self._sync_counts(by_id)
+        info = self._metadata_info()
+        self._file.close(yaml.safe_dump(info, sort_keys=False))
+        self._fh.close()
+        write_metadata(self.path, info)
+
+    def _sync_counts(self, by_id: dict[int, _Channel]) -> None:
+        for cid, k in self._file.counts.items():
+            if cid in by_id:
+                by_id[cid].count = k
+
+    def _flush_to_disk(self, by_id: dict[int, _Channel]) -> None:
+        before = self._file.n_messages
+        self._file.finish_chunk()
+        self._fh.flush()
+        if self._file.n_messages != before or not (self.path / "metadata.yaml").exists():
+            self._sync_counts(by_id)
+            write_metadata(self.path, self._metadata_info())
+
+    def _fail(self, exc: BaseException) -> None:
+        reason = getattr(exc, "strerror", None) or str(exc) or type(exc).__name__
+        err = exc if isinstance(exc, BagWriteError) else BagWriteError(
+            f"bag {str(self.path)!r} cannot be written: {reason}")
+        self.error = err
+        try:
+            self._fh.close()
+        except OSError:
+            pass
+        if self.on_error is not None:
+            try:
+                self.on_error(err)
+            except Exception:  # noqa: BLE001 -- the callback's own failure must not kill the thread silently
+                pass
+
+    def _metadata_info(self) -> BagInfo:
+        f = self._file
+        topics = [TopicRecord(ch.topic, ch.msgtype, ch.qos, ch.type_hash, ch.count) for ch in self._channels.values()]
+        files = [FileRecord(self.mcap_path.name, f.t_start or 0, f.t_end, f.n_messages)]
+        return bag_info(topics, files)
+
+
+def _library() -> str:
+    try:
+        from importlib.metadata import version
+        return f"sdfric_ros {version('sdfric_ros')}"
+    except Exception:  # noqa: BLE001 -- not installed as a distribution
+        return "sdfric_ros"
+
+
+def write_trajectory_bag(bag_dir: str | os.PathLike, t: Sequence[float], x: Sequence[float],
+                         v: Sequence[float], u: Sequence[float] | None = None, *, joint: str = "disk_joint",
+                         parameters: dict[str, object] | None = None, compression: str = "zstd",
+                         name: str | None = None, t0_ns: int = 0, chunk_size: int = 1024 * 1024) -> Path:
+    """Write a sampled trajectory as a bag: what a recording of the plant looks like (tests, demos, benchmarks).
+
+    Parameters
+    ----------
+    bag_dir : path-like
+        Parent folder of the new bag.
+    t, x, v : sequence of float
+        Header stamps [s], positions [rad], velocities [rad/s].
+    u : sequence of float, optional
+        The applied torques [N m] (JointState ``effort``; zeros if None).
+    joint : str
+        The joint's name.
+    parameters : dict, optional
+        Loop parameters written as one /diagnostics status first (``sdfric analyze`` reads them).
+    compression, name, chunk_size
+        As :class:`BagWriter`.
+    t0_ns : int
+        Receive time of the first message [ns]; each message is received at ``t0_ns + t``.
+
+    Returns
+    -------
+    Path
+        The bag directory.
+
+    Raises
+    ------
+    BagError
+        ``bag_dir`` cannot be written.
+    BagWriteError
+        Writing failed on the way (disk full).
+    """
+    with BagWriter(bag_dir, compression=compression, name=name, chunk_size=chunk_size) as w:
+        w.add_topic("/joint_states", JOINT_STATE)
+        if parameters:
+            w.add_topic("/diagnostics", DIAGNOSTIC_ARRAY)
+            values = {k: to_text(float(val) if isinstance(val, (int, float)) and not isinstance(val, bool) else val)
+                      for k, val in parameters.items()}
+            w.write("/diagnostics", encode_diagnostic_array(float(t[0]), [
+                {"level": 0, "name": "monitor: envelope", "message": "parameters", "values": values}]), t0_ns)
+        encode = joint_state_encoder((joint,))
+        us = u if u is not None else [0.0] * len(t)
+        for ti, xi, vi, ui in zip(t, x, v, us):
+            ti = float(ti)
+            w.write("/joint_states", encode(ti, (float(xi),), (float(vi),), (float(ui),)), t0_ns + int(round(ti * 1e9)))
+    if w.error is not None:
+        raise w.error
+    return w.path

@@ -1,0 +1,13 @@
+"""Charts and reports (matplotlib's object-oriented API on the Agg canvas; never pyplot, never rclpy).
+
+``figure``      new figures, saving PNG/SVG, colours
+``curves``      boundary curves + CSV, the simulated grid and its agreement with a limit (no matplotlib)
+``stability``   Fig. 1, 3, 4 and the brute-force simulated chart
+``histories``   Fig. 5/6 time histories and a recorded bag's history (from arrays)
+``report``      ``sdfric report``: Markdown + self-contained HTML
+"""
+
+__all__ = ["KINDS"]
+
+#: ``sdfric chart --kind``: the paper's Fig. 1, Fig. 3, Fig. 4 and the brute-force simulated chart.
+KINDS = ("dimensionless-frictionless", "dimensionless-friction", "dimensional", "simulated")

@@ -1,0 +1,83 @@
+"""Figures on the Agg canvas: the object-oriented matplotlib API only (pyplot is never imported).
+
+Nothing needs a display and nothing global is changed.  Every chart and history
+module draws on a :func:`new_figure` and writes it with :func:`save_figure`.
+
+Examples
+--------
+>>> new_figure(640, 480).get_size_inches().tolist()
+[6.4, 4.8]
+>>> figure_bytes(new_figure(200, 100))[:4]
+b'\\x89PNG'
+"""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+from matplotlib.figure import Figure
+
+from sdfric_ros.core.errors import ConfigError, ParameterError
+
+__all__ = ["FORMATS", "PLOT_FORMATS", "DPI", "YELLOW", "GREEN", "GREY", "RED", "BLUE", "new_figure", "check_output",
+           "save_figure", "figure_bytes"]
+
+FORMATS = (".png", ".svg")
+#: What a history plot may also be written as.
+PLOT_FORMATS = (".png", ".svg", ".pdf")
+#: Pixels per inch of every figure: a W x H pixel request is a (W/DPI, H/DPI) inch figure.
+DPI = 100
+
+# colours close to the paper's: yellow stable region, green Coulomb extension, grey/red hatching
+YELLOW = "#ffe27a"
+GREEN = "#2ca02c"
+GREY = "0.35"
+RED = "#d62728"
+BLUE = "#1f77b4"
+
+
+def new_figure(width: int = 1000, height: int = 700) -> Figure:
+    """A ``width`` x ``height`` pixel figure on the Agg canvas (no display, no pyplot)."""
+    fig = Figure(figsize=(width / DPI, height / DPI), dpi=DPI)
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def check_output(path: str | Path, option: str = "--out", formats: tuple[str, ...] | None = FORMATS) -> Path:
+    """Fail fast, before any computing, on a bad extension, a directory or a missing parent directory.
+
+    ``formats=None`` accepts any extension (CSV files).
+    """
+    out = Path(path)
+    if formats is not None and out.suffix.lower() not in formats:
+        raise ParameterError(f"{option} {str(path)!r}: the extension must be {' or '.join(formats)}")
+    if out.is_dir():
+        raise ConfigError(f"{option} {str(path)!r} is a directory, not a file")
+    if not out.parent.is_dir():
+        raise ConfigError(f"{option} {str(path)!r} cannot be written: the directory {str(out.parent)!r} "
+                          "does not exist")
+    return out
+
+
+def save_figure(fig: Figure, path: str | Path, option: str = "--out", formats: tuple[str, ...] = FORMATS) -> Path:
+    """Write ``fig`` as PNG or SVG (by the extension) at its own pixel size; errors name the option and path."""
+    path = check_output(path, option, formats)
+    try:
+        fig.savefig(path, dpi=DPI, format=path.suffix.lower()[1:], metadata=_metadata(path.suffix.lower()[1:]))
+    except OSError as exc:
+        raise ConfigError(f"{option} {str(path)!r} cannot be written: {exc.strerror or exc}") from None
+    return path
+
+
+def _metadata(fmt: str) -> dict:
+    # reproducible files: no creation date in the PNG/SVG
+    return {"Software": "sdfric_ros"} if fmt == "png" else {"Date": None}
+
+
+def figure_bytes(fig: Figure, fmt: str = "png") -> bytes:
+    """The figure encoded as PNG or SVG in memory (the report embeds these)."""
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=DPI, format=fmt, metadata=_metadata(fmt))
+    return buf.getvalue()

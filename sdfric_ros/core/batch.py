@@ -1,0 +1,420 @@
+"""The exact stick-slip simulator vectorised with numpy over many parameter sets at once.
+
+Same closed-form logic as :func:`sdfric_ros.core.simulator.propagate` -- slip in
+closed form, closed-form velocity-reversal time, stick while ``|u| <= fC``,
+restart in ``sgn(u)`` -- written with masks instead of branches, so that a
+whole (tau, kp) grid advances by one sampling interval per numpy call.  Cells
+have their own sampling period; sample ``j`` of every active cell is computed in
+the same sweep, and a cell leaves the active set when it is at rest for ever
+(stuck with ``|u| <= fC`` at a sampling instant), when its duration is used up,
+or -- with ``stop_growing`` -- once it is known to grow.  ``b = 0`` (parabolic
+slip) is supported, also mixed with ``b > 0`` cells.
+
+The arithmetic is the scalar simulator's, operation for operation, so the two
+agree to rounding (the tests check 1e-12 on random cells).
+
+Outcome of a cell (:class:`~sdfric_ros.core.contracts.Outcome` codes :data:`REST`, :data:`GROWING`,
+:data:`UNDECIDED`):
+
+* ``REST``: stuck with ``|u| <= fC`` at a sampling instant -- nothing changes any more;
+* ``GROWING``: a half-cycle amplitude (the distance from the setpoint at a
+  velocity-zero instant) exceeds ``growth_factor`` times the first one (``|x0 -
+  x_d|`` when ``v0 = 0``), the criterion of :func:`sdfric_ros.core.simulator.classify_outcome`;
+* ``UNDECIDED``: still moving at the end of the duration, not growing.
+
+Examples
+--------
+>>> import numpy as np
+>>> res = simulate_batch(7.58e-5, 1e-4, 1.05e-2, sample_period=[2e-3, 1.25e-3], kp=[0.5, 0.75],
+...                      x0=0.4, duration=5.0)
+>>> [str(o) for o in res.outcomes()], np.round(res.t_rest[:1], 3)
+(['rest', 'growing'], array([1.319]))
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from sdfric_ros.core.contracts import Outcome
+from sdfric_ros.core.errors import ParameterError
+from sdfric_ros.core.exponential import phi1_array, phi2_array
+from sdfric_ros.core.parameters import check_real
+
+__all__ = ["REST", "GROWING", "UNDECIDED", "BATCH_OUTCOMES", "BatchResult", "slip", "time_to_zero_velocity",
+           "propagate_batch", "n_samples_for", "simulate_batch"]
+
+#: Outcome codes of :attr:`BatchResult.outcome` (:attr:`Outcome.code`).
+REST, GROWING, UNDECIDED = Outcome.REST.code, Outcome.GROWING.code, Outcome.UNDECIDED.code
+#: The outcomes a batch cell can have, in code order.
+BATCH_OUTCOMES = (Outcome.REST, Outcome.GROWING, Outcome.UNDECIDED)
+
+
+@dataclass
+class BatchResult:
+    """Per-cell result of :func:`simulate_batch`; every array has the broadcast shape of the inputs.
+
+    Attributes
+    ----------
+    outcome : ndarray of int8
+        :data:`REST`, :data:`GROWING` or :data:`UNDECIDED`.
+    t_rest : ndarray
+        The last zero-velocity instant [s] of cells at rest (0 if never moved), NaN otherwise.
+    x_final, v_final : ndarray
+        State at the last sampling instant computed [rad, rad/s].
+    n_samples : ndarray of int
+        Sampling instants computed per cell (fewer than the duration's when stopped early).
+    n_reversals : ndarray of int
+        Velocity reversals counted.
+    max_amplitude : ndarray
+        The largest half-cycle amplitude seen [rad] (the first one included).
+    x, v : ndarray or None
+        With ``record=True``: sampled trajectories, shape ``(cells..., n_max)``, NaN after a
+        cell stopped (a cell at rest repeats its rest state up to its own last sample).
+    """
+
+    outcome: np.ndarray
+    t_rest: np.ndarray
+    x_final: np.ndarray
+    v_final: np.ndarray
+    n_samples: np.ndarray
+    n_reversals: np.ndarray
+    max_amplitude: np.ndarray
+    x: np.ndarray | None = None
+    v: np.ndarray | None = None
+
+    def fraction(self, code: int) -> float:
+        """Fraction of cells with the outcome ``code``."""
+        return float(np.mean(self.outcome == code))
+
+    def outcomes(self) -> list[Outcome]:
+        """The outcome of every cell as :class:`Outcome` members (flattened, C order)."""
+        return [Outcome.from_code(k) for k in self.outcome.ravel().tolist()]
+
+
+def _sign(a: np.ndarray) -> np.ndarray:
+    """+1 where a > 0, else -1 (the scalar simulator's ``1.0 if a > 0.0 else -1.0``)."""
+    return np.where(a > 0.0, 1.0, -1.0)
+
+
+def slip(x: np.ndarray, v: np.ndarray, force: np.ndarray, dt: np.ndarray, m: np.ndarray, b: np.ndarray
+         ) -> tuple[np.ndarray, np.ndarray]:
+    """State after ``dt`` of slip under the constant net force ``force = u - fC s`` (closed form, elementwise).
+
+    Exponential relaxation where b > 0, parabolic motion where b = 0 (one expression for both).
+
+    Parameters
+    ----------
+    x, v, force, dt, m, b : ndarray
+        Angle [rad], velocity [rad/s], net force [N m], interval [s], inertia, damping per cell.
+
+    Returns
+    -------
+    (ndarray, ndarray)
+        x and v after ``dt``.
+
+    Examples
+    --------
+    >>> x, v = slip(np.array([0.0]), np.array([1.0]), np.array([-1.0]), np.array([0.5]),
+    ...             np.array([1.0]), np.array([0.0]))
+    >>> float(x[0]), float(v[0])
+    (0.375, 0.5)
+    """
+    # the scalar simulator's cancellation-free form (sdfric_ros.core.exponential)
+    z = b * dt / m
+    e1 = phi1_array(z)
+    a = force / m
+    return x + (v * e1 + a * dt * phi2_array(z)) * dt, v * np.exp(-z) + a * dt * e1
+
+
+def time_to_zero_velocity(v: np.ndarray, force: np.ndarray, m: np.ndarray, b: np.ndarray,
+                          viscous: np.ndarray | bool) -> np.ndarray:
+    """Time until ``v != 0`` reaches zero under ``force``, elementwise.
+
+    Parameters
+    ----------
+    v, force, m, b : ndarray
+    viscous : ndarray of bool, or bool
+        b > 0 per cell (one bool when all cells agree).
+
+    Returns
+    -------
+    ndarray
+        inf where the velocity never reaches zero (force along the motion, or ``v == 0``).
+    """
+    opposing = (force * v < 0.0) & (v != 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if viscous is True:
+            t = np.log1p(-v * b / force) * m / b
+        elif viscous is False:
+            t = -v * m / force
+        else:
+            t = np.where(viscous, np.log1p(-v * b / force) * m / b, -v * m / force)
+    return np.where(opposing, t, np.inf)
+
+
+def propagate_batch(x: np.ndarray, v: np.ndarray, u: np.ndarray, dt: np.ndarray, m: np.ndarray,
+                    b: np.ndarray, fc: np.ndarray, viscous: np.ndarray | bool | None = None
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Advance every cell exactly by its ``dt`` with its torque ``u`` held (the vectorised :func:`propagate`).
+
+    Parameters
+    ----------
+    x, v, u, dt, m, b, fc : ndarray
+        State, held torque, interval and disk per cell.
+    viscous : ndarray of bool, bool or None
+        b > 0 per cell (computed when None).
+
+    Returns
+    -------
+    (x, v, event, t_event, x_event)
+        The new states; ``event`` is 0 (none), 1 (velocity reversal) or 2 (stick) for the
+        zero-velocity event inside the interval, at ``t_event`` after its start and angle ``x_event``
+        (NaN where there is none).  A cell at rest with ``|u| <= fC`` stays where it is.
+
+    Examples
+    --------
+    >>> from sdfric_ros.core.simulator import propagate
+    >>> args = (0.4, 0.0, -0.2, 2e-3, 7.58e-5, 1e-4, 1.05e-2)
+    >>> xb = propagate_batch(*[np.array([a]) for a in args])[0][0]
+    >>> float(xb) == propagate(*args)[0]
+    True
+    """
+    if viscous is None:
+        pos = b > 0.0
+        viscous = True if pos.all() else (False if not pos.any() else pos)
+    at_rest = v == 0.0
+    stuck = at_rest & (np.abs(u) <= fc)
+    s = np.where(at_rest, _sign(u), _sign(v))
+    force = u - fc * s
+    t_zero = time_to_zero_velocity(v, force, m, b, viscous)
+    crosses = t_zero < dt
+    x_new, v_new = slip(x, v, force, dt, m, b)
+    x_new = np.where(stuck, x, x_new)
+    v_new = np.where(stuck, 0.0, v_new)
+    event = np.zeros(x.shape, dtype=np.int8)
+    t_event = np.full(x.shape, np.nan)
+    x_event = np.full(x.shape, np.nan)
+    idx = np.flatnonzero(crosses)
+    if idx.size:
+        mi, bi, fci, ui, tz = m[idx], b[idx], fc[idx], u[idx], t_zero[idx]
+        xz, _ = slip(x[idx], v[idx], force[idx], tz, mi, bi)
+        sticks = np.abs(ui) <= fci
+        s2 = _sign(ui)
+        x2, v2 = slip(xz, np.zeros_like(xz), ui - fci * s2, dt[idx] - tz, mi, bi)
+        x_new[idx] = np.where(sticks, xz, x2)
+        v_new[idx] = np.where(sticks, 0.0, v2)
+        event[idx] = np.where(sticks, 2, 1)
+        t_event[idx] = tz
+        x_event[idx] = xz
+    return x_new, v_new, event, t_event, x_event
+
+
+def n_samples_for(duration: float, sample_period: np.ndarray) -> np.ndarray:
+    """Sampling instants in ``[0, duration]`` per cell, counted as :func:`sdfric_ros.core.simulator.n_samples_for` does."""
+    return np.floor(duration / sample_period + 1e-9).astype(np.int64) + 1
+
+
+def simulate_batch(inertia: ArrayLike, viscous_damping: ArrayLike, coulomb_friction: ArrayLike,
+                   sample_period: ArrayLike, kp: ArrayLike, x0: ArrayLike, v0: ArrayLike = 0.0, *,
+                   duration: float, setpoint: ArrayLike = 0.0, max_effort: ArrayLike = math.inf,
+                   growth_factor: float = 1.02, stop_growing: bool = True, record: bool = False,
+                   progress: Callable[[float], None] | None = None) -> BatchResult:
+    """Exact simulation of Eq. 1 for every cell of broadcast parameter arrays (SI units).
+
+    Parameters
+    ----------
+    inertia, viscous_damping, coulomb_friction : array_like
+        m [kg m^2] (> 0), b [N m s] (>= 0), fC [N m] (>= 0).
+    sample_period, kp : array_like
+        tau [s] (> 0) and the gain [N m/rad] (>= 0).
+    x0, v0 : array_like
+        Initial angle [rad] and angular velocity [rad/s].
+    duration : float
+        Simulated time per cell [s].
+    setpoint, max_effort : array_like
+        x_d [rad] and the torque clamp [N m] of the P law ``u = clamp(-kp (x - x_d))``.
+    growth_factor : float
+        A half-cycle amplitude this many times the first one means ``GROWING``.
+    stop_growing : bool
+        Stop integrating a cell once it is known to grow (it saves most of the time
+        on a chart; ``x_final`` is then the state at detection).
+    record : bool
+        Keep the sampled trajectories (memory: cells x longest run; for tests and small batches).
+    progress : callable, optional
+        Called with the fraction of sweeps done (0..1), about every 1 % of the sweeps.
+
+    Returns
+    -------
+    BatchResult
+
+    Raises
+    ------
+    ParameterError
+        A parameter out of its range (the message names it and the first bad value).
+    """
+    duration = check_real("duration", duration, low=0.0)
+    growth_factor = check_real("growth_factor", growth_factor, low=1.0)
+    columns, shape = _broadcast_inputs(inertia, viscous_damping, coulomb_friction, sample_period, kp, x0, v0,
+                                       setpoint, max_effort)
+    n_cells = columns["m"].size
+    n_total = n_samples_for(duration, columns["tau"]) if n_cells else np.zeros(0, np.int64)
+    n_max = int(n_total.max()) if n_cells else 0
+    out = _Results(n_cells, n_max, columns["x"], columns["v"], record)
+    cells = _ActiveCells(columns, n_total)
+    clamp = bool(np.isfinite(columns["umax"]).any())
+    step_report = max(1, n_max // 100)
+    j = 0
+    while cells.size and j < n_max:
+        u = -cells.col["kp"] * (cells.x - cells.col["xd"])
+        if clamp:
+            u = np.clip(u, -cells.col["umax"], cells.col["umax"])
+        if record:
+            out.record(cells, j)
+        u = _finish_at_sample(cells, out, u, j)
+        if not cells.size:
+            break
+        _step(cells, out, u, j, growth_factor, stop_growing)
+        j += 1
+        if progress is not None and j % step_report == 0:
+            progress(min(1.0, j / n_max))
+    if cells.size:  # n_max reached (only with duration 0 corner cases)
+        out.store(cells, np.ones(cells.size, bool), j)
+    if progress is not None:
+        progress(1.0)
+    return out.result(shape)
+
+
+_INPUTS = ("m", "b", "fc", "tau", "kp", "x", "v", "xd", "umax")
+_CHECKS = (("inertia", "m", lambda a: a > 0), ("viscous_damping", "b", lambda a: a >= 0),
+           ("coulomb_friction", "fc", lambda a: a >= 0), ("sample_period", "tau", lambda a: a > 0),
+           ("kp", "kp", lambda a: a >= 0), ("max_effort", "umax", lambda a: a > 0))
+
+
+def _broadcast_inputs(*values: ArrayLike) -> tuple[dict[str, np.ndarray], tuple[int, ...]]:
+    """The inputs broadcast to one shape, flattened, validated (ParameterError names the first bad value)."""
+    arrays = np.broadcast_arrays(*[np.asarray(a, dtype=float) for a in values])
+    columns = {key: np.array(a, dtype=float).ravel() for key, a in zip(_INPUTS, arrays)}
+    for name, key, rule in _CHECKS:
+        arr = columns[key]
+        ok = rule(arr) & ~np.isnan(arr)
+        if not np.all(ok):
+            raise ParameterError(f"{name} = {arr[~ok][0]:g} is out of range in simulate_batch")
+    return columns, arrays[0].shape
+
+
+class _Results:
+    """The per-cell result arrays, filled as cells leave the active set."""
+
+    def __init__(self, n_cells: int, n_max: int, x: np.ndarray, v: np.ndarray, record: bool) -> None:
+        self.outcome = np.full(n_cells, UNDECIDED, dtype=np.int8)
+        self.t_rest = np.full(n_cells, np.nan)
+        self.x_final, self.v_final = x.copy(), v.copy()
+        self.n_done = np.zeros(n_cells, dtype=np.int64)
+        self.n_rev = np.zeros(n_cells, dtype=np.int64)
+        self.max_amp = np.full(n_cells, np.nan)
+        self.xs = np.full((n_cells, n_max), np.nan) if record else None
+        self.vs = np.full((n_cells, n_max), np.nan) if record else None
+
+    def record(self, cells: "_ActiveCells", j: int) -> None:
+        self.xs[cells.index, j] = cells.x
+        self.vs[cells.index, j] = cells.v
+
+    def record_rest(self, cells: "_ActiveCells", rest: np.ndarray, j: int) -> None:
+        """A cell at rest stays there: repeat its state up to its own last sample."""
+        for i, xi, nn in zip(cells.index[rest].tolist(), cells.x[rest].tolist(), cells.col["n"][rest].tolist()):
+            self.xs[i, j:nn] = xi
+            self.vs[i, j:nn] = 0.0
+
+    def store(self, cells: "_ActiveCells", mask: np.ndarray, n: int) -> None:
+        """Copy the final state of the cells in ``mask`` (about to leave the active set)."""
+        idx = cells.index[mask]
+        self.x_final[idx] = cells.x[mask]
+        self.v_final[idx] = cells.v[mask]
+        self.n_done[idx] = np.minimum(n, cells.col["n"][mask])
+        self.n_rev[idx] = cells.col["rev"][mask]
+        self.max_amp[idx] = cells.col["amp"][mask]
+
+    def result(self, shape: tuple[int, ...]) -> BatchResult:
+        def shaped(a: np.ndarray | None, extra: tuple[int, ...] = ()) -> np.ndarray | None:
+            return None if a is None else a.reshape(shape + extra)
+        n_max = () if self.xs is None else (self.xs.shape[1],)
+        return BatchResult(shaped(self.outcome), shaped(self.t_rest), shaped(self.x_final), shaped(self.v_final),
+                           shaped(self.n_done), shaped(self.n_rev), shaped(self.max_amp),
+                           shaped(self.xs, n_max), shaped(self.vs, n_max))
+
+
+class _ActiveCells:
+    """The cells still integrated: their state and parameter columns, compacted as cells finish."""
+
+    def __init__(self, columns: dict[str, np.ndarray], n_total: np.ndarray) -> None:
+        x, v, xd = columns["x"], columns["v"], columns["xd"]
+        first = np.where(v == 0.0, np.abs(x - xd), np.nan)  # the first half-cycle amplitude, if known
+        self.index = np.arange(x.size)
+        self.x, self.v = x.copy(), v.copy()
+        self.col = {key: columns[key].copy() for key in ("m", "b", "fc", "tau", "kp", "xd", "umax")}
+        self.col.update(n=n_total, first=first, amp=first.copy(), tz=np.zeros(x.size),
+                        rev=np.zeros(x.size, dtype=np.int64))
+        self.viscous = self._viscous()
+
+    @property
+    def size(self) -> int:
+        return int(self.index.size)
+
+    def _viscous(self) -> np.ndarray | bool:
+        """b > 0 per cell, or one bool when all cells agree (saves a np.where per step)."""
+        mask = self.col["b"] > 0.0
+        return True if mask.all() else (False if not mask.any() else mask)
+
+    def keep(self, keep: np.ndarray) -> None:
+        self.index, self.x, self.v = self.index[keep], self.x[keep], self.v[keep]
+        self.col = {k: val[keep] for k, val in self.col.items()}
+        self.viscous = self._viscous() if self.size else True
+
+
+def _finish_at_sample(cells: _ActiveCells, out: _Results, u: np.ndarray, j: int) -> np.ndarray:
+    """Cells at rest for ever (stuck with |u| <= fC) or at their last sample leave; returns their u removed."""
+    rest = (cells.v == 0.0) & (np.abs(u) <= cells.col["fc"])
+    finished = rest | (j >= cells.col["n"] - 1)
+    if not finished.any():
+        return u
+    at_rest = cells.index[rest]
+    out.outcome[at_rest] = REST
+    out.t_rest[at_rest] = cells.col["tz"][rest]
+    if out.xs is not None:
+        out.record_rest(cells, rest, j)
+    out.store(cells, finished, j + 1)
+    keep = ~finished
+    cells.keep(keep)
+    return u[keep]
+
+
+def _step(cells: _ActiveCells, out: _Results, u: np.ndarray, j: int, growth_factor: float,
+          stop_growing: bool) -> None:
+    """One sampling interval of every active cell; zero-velocity events update amplitudes and growth."""
+    col = cells.col
+    cells.x, cells.v, event, t_ev, x_ev = propagate_batch(cells.x, cells.v, u, col["tau"], col["m"], col["b"],
+                                                          col["fc"], cells.viscous)
+    hit = np.flatnonzero(event)
+    if not hit.size:
+        return
+    amp = np.abs(x_ev[hit] - col["xd"][hit])
+    col["tz"][hit] = j * col["tau"][hit] + t_ev[hit]
+    col["rev"][hit] += event[hit] == 1
+    ref = col["first"][hit]
+    unset = np.isnan(ref)
+    col["first"][hit[unset]] = amp[unset]
+    col["amp"][hit] = np.fmax(col["amp"][hit], amp)
+    grows = ~unset & (amp > growth_factor * ref)
+    if not grows.any():
+        return
+    out.outcome[cells.index[hit[grows]]] = GROWING
+    if stop_growing:
+        done = np.zeros(cells.size, dtype=bool)
+        done[hit[grows]] = True
+        out.store(cells, done, j + 2)
+        cells.keep(~done)

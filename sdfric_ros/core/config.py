@@ -1,0 +1,255 @@
+"""YAML configuration: a disk, an initial state and named control points (the paper's Table 1 and 2).
+
+Two layouts are read:
+
+* the analysis layout of ``config/paper.yaml`` (``disk``, ``initial``,
+  ``control``, ``describing_function``, ``run``, ``points``);
+* a ROS 2 parameters file (``/**: ros__parameters: {...}`` or per-node
+  sections) as given to the nodes with ``--params-file``: its ``inertia,
+  viscous_damping, coulomb_friction, initial_position, initial_velocity,
+  sample_period, kp, setpoint, max_effort`` make one point named after the file.
+
+Every value is validated; an error names the key, the value and what is allowed.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import yaml
+
+from sdfric_ros.core.contracts import TABLE1_VELOCITY_AMPLITUDE
+from sdfric_ros.core.errors import ConfigError
+from sdfric_ros.core.parameters import ControlParameters, DiskParameters, InitialState, check_real
+
+__all__ = ["SELF_CONSISTENT", "Point", "Config", "package_config_dir", "default_config_path", "read_yaml",
+           "ros_parameters", "load_config"]
+
+#: ``velocity_amplitude: self_consistent``: V = x0 omega_d of the describing-function model itself.
+SELF_CONSISTENT = "self_consistent"
+
+
+@dataclass(frozen=True)
+class Point:
+    """A named control point: sampling period [s] and gain [N m/rad]."""
+
+    name: str
+    sample_period: float
+    kp: float
+
+
+@dataclass(frozen=True)
+class Config:
+    disk: DiskParameters
+    initial: InitialState
+    points: dict[str, Point] = field(default_factory=dict)
+    setpoint: float = 0.0
+    max_effort: float = math.inf
+    velocity_amplitude: float | str = TABLE1_VELOCITY_AMPLITUDE
+    duration: float = 5.0
+    source: str = "<defaults>"
+
+    def control(self, point: Point) -> ControlParameters:
+        return ControlParameters(point.sample_period, point.kp, self.setpoint, self.max_effort)
+
+    def point(self, name: str) -> Point:
+        if name not in self.points:
+            allowed = ", ".join(self.points) or "none defined"
+            raise ConfigError(f"point = {name!r} is not in {self.source}: allowed {allowed}")
+        return self.points[name]
+
+    def with_overrides(self, **values: float | None) -> "Config":
+        """A copy with command-line overrides (None keeps the file's value)."""
+        disk = self.disk
+        d = {k: v for k, v in values.items() if v is not None}
+        disk = DiskParameters(d.get("inertia", disk.inertia), d.get("viscous_damping", disk.viscous_damping),
+                              d.get("coulomb_friction", disk.coulomb_friction))
+        initial = InitialState(d.get("initial_position", self.initial.position),
+                               d.get("initial_velocity", self.initial.velocity))
+        setpoint = check_real("setpoint", d.get("setpoint", self.setpoint))
+        duration = check_real("duration", d.get("duration", self.duration), low=0.0, low_open=True)
+        return replace(self, disk=disk, initial=initial, setpoint=setpoint, duration=duration)
+
+
+def package_config_dir() -> Path:
+    """The ``config/`` folder: the colcon/pip install's ``share/sdfric_ros/config`` or the source tree's."""
+    package = Path(__file__).resolve().parents[1]  # .../sdfric_ros
+    candidates = [package.parent / "config"]
+    for prefix in [os.environ.get("VIRTUAL_ENV"), sys.prefix,
+                   *os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)]:
+        if prefix:
+            candidates.append(Path(prefix) / "share" / "sdfric_ros" / "config")
+    # an install tree: <prefix>/lib/python3.X/site-packages/sdfric_ros -> <prefix>/share/sdfric_ros
+    if len(package.parents) > 3:
+        candidates.append(package.parents[3] / "share" / "sdfric_ros" / "config")
+    for c in candidates:
+        if (c / "paper.yaml").is_file():
+            return c
+    raise ConfigError("the package's config/paper.yaml was not found: pass --config FILE")
+
+
+def default_config_path() -> Path:
+    return package_config_dir() / "paper.yaml"
+
+
+def _mapping(value: object, where: str) -> dict:
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise ConfigError(f"{where} must be a mapping, got {type(value).__name__}")
+    return value
+
+
+def _check_keys(section: dict, allowed: tuple[str, ...], where: str) -> None:
+    for key in section:
+        if key not in allowed:
+            raise ConfigError(f"{where}.{key} is not a known key: allowed {', '.join(allowed)}")
+
+
+def _velocity_amplitude(value: object, where: str) -> float | str:
+    if value == SELF_CONSISTENT:
+        return SELF_CONSISTENT
+    return check_real(where, value, low=0.0, low_open=True)
+
+
+def read_yaml(path: str | Path) -> object:
+    """Parse a YAML file.
+
+    Parameters
+    ----------
+    path : path-like
+
+    Returns
+    -------
+    object
+        The parsed document.
+
+    Raises
+    ------
+    ConfigError
+        The file is missing, a directory, unreadable or not valid YAML (the line and column named).
+    """
+    path = Path(path)
+    if not path.exists():
+        raise ConfigError(f"config file {str(path)!r} does not exist")
+    if path.is_dir():
+        raise ConfigError(f"config file {str(path)!r} is a directory, not a YAML file")
+    try:
+        text = path.read_text(encoding="utf-8")
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ConfigError(f"config file {str(path)!r} is not valid YAML{where}: {problem}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"config file {str(path)!r} cannot be read: {exc}") from None
+
+
+def ros_parameters(data: dict) -> dict | None:
+    """The merged ``ros__parameters`` sections of a ROS 2 params file (``/**`` first, then per-node sections).
+
+    Parameters
+    ----------
+    data : dict
+        The parsed YAML document.
+
+    Returns
+    -------
+    dict or None
+        None when the document is not a ROS 2 params file.
+    """
+    sections = [(k, v) for k, v in data.items() if isinstance(v, dict) and "ros__parameters" in v]
+    if not sections:
+        return None
+    sections.sort(key=lambda kv: kv[0] != "/**")
+    merged: dict = {}
+    for _, v in sections:
+        merged.update(_mapping(v["ros__parameters"], "ros__parameters"))
+    return merged
+
+
+def load_config(path: str | Path | None = None) -> Config:
+    """Load and validate a configuration.
+
+    Parameters
+    ----------
+    path : path-like, optional
+        The analysis layout (``config/paper.yaml``) or a ROS 2 params file; None is the package's
+        ``config/paper.yaml``.
+
+    Returns
+    -------
+    Config
+
+    Raises
+    ------
+    ConfigError
+        A missing or malformed file, an unknown key, a missing required key.
+    ParameterError
+        A value out of its range (the message names the key, the value and what is allowed).
+    """
+    path = default_config_path() if path is None else Path(path)
+    data = read_yaml(path)
+    source = str(path)
+    if not isinstance(data, dict):
+        raise ConfigError(f"config file {source!r} must hold a mapping at the top level")
+    ros = ros_parameters(data)
+    if ros is not None:
+        return _from_ros_parameters(ros, source, Path(path).stem)
+    _check_keys(data, ("disk", "initial", "control", "describing_function", "run", "points"), "config")
+    disk_s = _mapping(data.get("disk"), "disk")
+    _check_keys(disk_s, ("inertia", "viscous_damping", "coulomb_friction"), "disk")
+    for key in ("inertia", "viscous_damping", "coulomb_friction"):
+        if key not in disk_s:
+            raise ConfigError(f"disk.{key} is missing in {source!r}: it is required (SI units)")
+    disk = DiskParameters(disk_s["inertia"], disk_s["viscous_damping"], disk_s["coulomb_friction"])
+    init_s = _mapping(data.get("initial"), "initial")
+    _check_keys(init_s, ("position", "velocity"), "initial")
+    initial = InitialState(init_s.get("position", 0.0), init_s.get("velocity", 0.0))
+    ctrl_s = _mapping(data.get("control"), "control")
+    _check_keys(ctrl_s, ("setpoint", "max_effort"), "control")
+    setpoint = check_real("control.setpoint", ctrl_s.get("setpoint", 0.0))
+    max_effort = check_real("control.max_effort", ctrl_s.get("max_effort", math.inf), low=0.0,
+                            low_open=True, allow_inf=True)
+    df_s = _mapping(data.get("describing_function"), "describing_function")
+    _check_keys(df_s, ("velocity_amplitude",), "describing_function")
+    velocity_amplitude = _velocity_amplitude(df_s.get("velocity_amplitude", TABLE1_VELOCITY_AMPLITUDE),
+                                             "describing_function.velocity_amplitude")
+    run_s = _mapping(data.get("run"), "run")
+    _check_keys(run_s, ("duration",), "run")
+    duration = check_real("run.duration", run_s.get("duration", 5.0), low=0.0, low_open=True)
+    points: dict[str, Point] = {}
+    for name, spec in _mapping(data.get("points"), "points").items():
+        spec = _mapping(spec, f"points.{name}")
+        _check_keys(spec, ("sample_period", "kp"), f"points.{name}")
+        for key in ("sample_period", "kp"):
+            if key not in spec:
+                raise ConfigError(f"points.{name}.{key} is missing in {source!r}: it is required")
+        tau = check_real(f"points.{name}.sample_period", spec["sample_period"], low=0.0, low_open=True)
+        kp = check_real(f"points.{name}.kp", spec["kp"], low=0.0)
+        points[str(name)] = Point(str(name), tau, kp)
+    return Config(disk, initial, points, setpoint, max_effort, velocity_amplitude, duration, source)
+
+
+def _from_ros_parameters(p: dict, source: str, name: str) -> Config:
+    def get(key: str, default: float | None = None, **rng) -> float:
+        if key not in p:
+            if default is None:
+                raise ConfigError(f"{key} is missing in {source!r}: it is required")
+            return default
+        return check_real(key, p[key], **rng)
+
+    disk = DiskParameters(get("inertia"), get("viscous_damping"), get("coulomb_friction"))
+    initial = InitialState(get("initial_position", 0.0), get("initial_velocity", 0.0))
+    points = {}
+    if "sample_period" in p or "kp" in p:
+        points[name] = Point(name, get("sample_period", low=0.0, low_open=True), get("kp", low=0.0))
+    max_effort = get("max_effort", math.inf, low=0.0, low_open=True, allow_inf=True)
+    va = p.get("velocity_amplitude", TABLE1_VELOCITY_AMPLITUDE)
+    return Config(disk, initial, points, get("setpoint", 0.0), max_effort,
+                  _velocity_amplitude(va, "velocity_amplitude"), 5.0, source)

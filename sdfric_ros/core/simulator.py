@@ -1,0 +1,315 @@
+"""Exact event-driven simulation of the sampled disk with viscous damping and Coulomb friction.
+
+With the torque ``u`` held by the zero-order hold, a slip phase in direction
+``s = sgn(v)`` is linear and solved in closed form::
+
+    b > 0:  v(t) = w + (v0 - w) e^{-beta t},  w = (u - fC s)/b
+            x(t) = x0 + w t + (v0 - w) (1 - e^{-beta t}) / beta
+    b = 0:  v(t) = v0 + a t,  x(t) = x0 + v0 t + a t^2 / 2,  a = (u - fC s)/m
+
+(evaluated in the cancellation-free form of :mod:`sdfric_ros.core.exponential`, which
+holds both cases in one expression).
+
+The velocity reaches zero (closed-form time) only where the net force opposes
+the motion.  At zero velocity the disk sticks if ``|u| <= fC`` -- until the
+next sample, where the test is repeated with the new command -- and otherwise
+restarts in the direction of ``sgn(u)``.  After a restart the net force points
+along the motion, so an interval holds at most one zero-velocity event.  No
+ODE solver and no smoothed sign function is involved: those cannot stick.
+
+Examples
+--------
+>>> from sdfric_ros.core.parameters import ControlParameters, DiskParameters, InitialState
+>>> disk = DiskParameters(7.58e-5, 1e-4, 1.05e-2)
+>>> run = simulate(disk, ControlParameters(2e-3, 0.5), InitialState(0.4, 0.0), duration=5.0)
+>>> str(run.outcome), round(run.t_rest, 3), abs(run.x_rest) <= disk.coulomb_friction / 0.5
+('rest', 1.319, True)
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+from dataclasses import dataclass, field
+from enum import StrEnum
+from typing import Sequence
+
+import numpy as np
+
+from sdfric_ros.core.contracts import Outcome
+from sdfric_ros.core.exponential import phi1, phi2
+from sdfric_ros.core.parameters import ControlParameters, DiskParameters, InitialState, check_real
+
+__all__ = ["EventKind", "REVERSAL", "STICK", "SLIP", "Event", "propagate", "SimulationResult", "simulate",
+           "classify_outcome", "n_samples_for"]
+
+
+class EventKind(StrEnum):
+    """Zero-velocity events: the velocity reverses, the disk sticks, the disk starts to slip from rest."""
+
+    REVERSAL = "reversal"
+    STICK = "stick"
+    SLIP = "slip"
+
+
+REVERSAL, STICK, SLIP = EventKind.REVERSAL, EventKind.STICK, EventKind.SLIP
+
+
+@dataclass(frozen=True)
+class Event:
+    """A zero-velocity event at time ``t`` [s] and angle ``x`` [rad]."""
+
+    t: float
+    kind: EventKind
+    x: float
+
+
+@lru_cache(maxsize=256)
+def _coefficients(z: float) -> tuple[float, float, float]:
+    """(phi1(z), phi2(z), e^{-z}); cached because a run uses the same full-interval z over and over."""
+    return phi1(z), phi2(z), math.exp(-z)
+
+
+def _slip(x: float, v: float, force: float, dt: float, m: float, b: float) -> tuple[float, float]:
+    """State after ``dt`` of slip under the constant net force ``force = u - fC s`` (closed form).
+
+    ``x + v dt phi1(z) + (force/m) dt^2 phi2(z)`` and ``v e^{-z} + (force/m) dt phi1(z)`` with
+    ``z = b dt / m``: the same expression for b > 0 and its exact limit b = 0, free of cancellation.
+    """
+    e1, e2, decay = _coefficients(b * dt / m)
+    a = force / m
+    return x + (v * e1 + a * dt * e2) * dt, v * decay + a * dt * e1
+
+
+def _time_to_zero_velocity(v: float, force: float, m: float, b: float) -> float:
+    """Time until the velocity ``v != 0`` reaches zero under ``force``; inf if it never does."""
+    if force * v >= 0.0:
+        return math.inf
+    if b > 0.0:
+        # e^{-beta t} = -w / (v - w)  <=>  t = log1p(-v / w) / beta, with w = force/b of opposite sign
+        return math.log1p(-v * b / force) * m / b
+    return -v * m / force
+
+
+def propagate(x: float, v: float, u: float, dt: float, m: float, b: float, fc: float
+              ) -> tuple[float, float, EventKind | None, float, EventKind | None, float]:
+    """Advance the disk exactly by ``dt`` with the torque ``u`` held.
+
+    Parameters
+    ----------
+    x, v : float
+        Angle [rad] and angular velocity [rad/s] at the start; ``v == 0`` exactly means at rest.
+    u : float
+        The held torque [N m].
+    dt : float
+        The interval [s].
+    m, b, fc : float
+        Inertia [kg m^2], viscous damping [N m s] (>= 0), Coulomb friction [N m].
+
+    Returns
+    -------
+    (x, v, start_kind, event_offset, event_kind, event_x)
+        The new state; ``SLIP`` as ``start_kind`` if the disk broke away from rest at the start;
+        the zero-velocity event inside the interval (``REVERSAL`` or ``STICK``) at ``event_offset``
+        seconds after the start and angle ``event_x``, or None (offset inf, angle NaN).  The velocity
+        is set to exactly 0 at every zero-velocity event.
+
+    Examples
+    --------
+    >>> x, v, start, t_ev, kind, x_ev = propagate(0.4, 0.0, -0.2, 2e-3, 7.58e-5, 1e-4, 1.05e-2)
+    >>> start, kind, round(x, 6), v < 0
+    (<EventKind.SLIP: 'slip'>, None, 0.395004, True)
+    """
+    start_kind = None
+    if v == 0.0:
+        if abs(u) <= fc:
+            return x, 0.0, None, math.inf, None, math.nan
+        start_kind = SLIP
+        s = 1.0 if u > 0.0 else -1.0
+    else:
+        s = 1.0 if v > 0.0 else -1.0
+    force = u - fc * s
+    t_zero = _time_to_zero_velocity(v, force, m, b) if v != 0.0 else math.inf
+    if t_zero >= dt:
+        x, v = _slip(x, v, force, dt, m, b)
+        return x, v, start_kind, math.inf, None, math.nan
+    x_zero, _ = _slip(x, v, force, t_zero, m, b)
+    if abs(u) <= fc:
+        return x_zero, 0.0, start_kind, t_zero, STICK, x_zero
+    s = 1.0 if u > 0.0 else -1.0  # necessarily opposite to the old direction
+    x, v = _slip(x_zero, 0.0, u - fc * s, dt - t_zero, m, b)
+    return x, v, start_kind, t_zero, REVERSAL, x_zero
+
+
+@dataclass
+class SimulationResult:
+    """Sampled trajectory of one run: ``t, x, v`` at every sampling instant and ``u`` held after it."""
+
+    disk: DiskParameters
+    control: ControlParameters
+    t: np.ndarray
+    x: np.ndarray
+    v: np.ndarray
+    u: np.ndarray
+    events: list[Event] = field(default_factory=list)
+    at_rest: bool = False  # stuck with |u| <= fC at the end: it stays there for ever
+
+    @property
+    def n_samples(self) -> int:
+        return int(self.t.size)
+
+    @property
+    def n_reversals(self) -> int:
+        return sum(1 for e in self.events if e.kind == REVERSAL)
+
+    @property
+    def last_zero_velocity(self) -> Event | None:
+        zeros = [e for e in self.events if e.kind in (REVERSAL, STICK)]
+        return zeros[-1] if zeros else None
+
+    @property
+    def t_rest(self) -> float | None:
+        """The last zero-velocity instant if the run ended at rest, else None."""
+        if not self.at_rest:
+            return None
+        last = self.last_zero_velocity
+        return last.t if last is not None else 0.0
+
+    @property
+    def x_rest(self) -> float | None:
+        return float(self.x[-1]) if self.at_rest else None
+
+    @property
+    def outcome(self) -> Outcome:
+        """``rest``, ``growing``, ``limit_cycle`` or ``undecided`` (see :func:`classify_outcome`)."""
+        return classify_outcome(self)
+
+    def dense(self, times: Sequence[float] | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Exact positions and velocities at arbitrary ``times`` inside the run."""
+        times = np.asarray(times, dtype=float)
+        tau = self.control.sample_period
+        m, b, fc = self.disk.inertia, self.disk.viscous_damping, self.disk.coulomb_friction
+        index = np.clip(np.floor(times / tau + 1e-9).astype(np.int64), 0, self.n_samples - 1)
+        xs = np.empty_like(times)
+        vs = np.empty_like(times)
+        for k, (tq, j) in enumerate(zip(times.tolist(), index.tolist())):
+            offset = tq - float(self.t[j])
+            if offset <= 0.0:
+                xs[k], vs[k] = self.x[j], self.v[j]
+            else:
+                xs[k], vs[k] = propagate(float(self.x[j]), float(self.v[j]), float(self.u[j]),
+                                         offset, m, b, fc)[:2]
+        return xs, vs
+
+
+def _filled(n: int, values: list[float]) -> np.ndarray:
+    """An array of length n: the computed values, then the last one repeated (the disk at rest)."""
+    out = np.empty(n)
+    k = len(values)
+    out[:k] = values
+    out[k:] = values[-1]
+    return out
+
+
+def simulate(disk: DiskParameters, control: ControlParameters, initial: InitialState,
+             duration: float, *, stop_at_rest: bool = True) -> SimulationResult:
+    """Exact simulation of Eq. 1 from ``initial`` over ``duration`` seconds.
+
+    Parameters
+    ----------
+    disk, control : DiskParameters, ControlParameters
+    initial : InitialState
+    duration : float
+        Simulated time [s] >= 0; every sampling instant ``j tau <= duration`` is returned.
+    stop_at_rest : bool
+        Once the disk sticks with ``|u| <= fC`` at a sampling instant nothing changes any more;
+        with True the remaining samples are filled without integrating.
+
+    Returns
+    -------
+    SimulationResult
+
+    Raises
+    ------
+    ParameterError
+        duration negative or not finite.
+
+    Notes
+    -----
+    The lockstep plant node steps the same :func:`propagate`, so the ROS loop reproduces this
+    sample for sample.
+    """
+    duration = check_real("duration", duration, low=0.0)
+    tau = control.sample_period
+    n = n_samples_for(duration, tau)
+    m, b, fc = disk.inertia, disk.viscous_damping, disk.coulomb_friction
+    law = control.command
+    xs: list[float] = []
+    vs: list[float] = []
+    us: list[float] = []
+    events: list[Event] = []
+    x, v = initial.position, initial.velocity
+    at_rest = False
+    append_x, append_v, append_u = xs.append, vs.append, us.append
+    for j in range(n):
+        u = law(x)
+        append_x(x)
+        append_v(v)
+        append_u(u)
+        if v == 0.0 and abs(u) <= fc and stop_at_rest:
+            at_rest = True  # stuck with |u| <= fC: nothing changes any more
+            break
+        if j == n - 1:
+            break
+        x0 = x
+        x, v, start, offset, kind, x_event = propagate(x, v, u, tau, m, b, fc)
+        if start is not None:
+            events.append(Event(j * tau, start, x0))
+        if kind is not None:
+            events.append(Event(j * tau + offset, kind, x_event))
+    if not at_rest:
+        at_rest = bool(vs[-1] == 0.0 and abs(us[-1]) <= fc)
+    t = np.arange(n, dtype=float) * tau
+    xs, vs, us = (_filled(n, values) for values in (xs, vs, us))
+    return SimulationResult(disk, control, t, xs, vs, us, events, at_rest)
+
+
+def n_samples_for(duration: float, sample_period: float) -> int:
+    """Sampling instants ``j tau`` in ``[0, duration]`` (the batch simulator counts them the same way).
+
+    >>> n_samples_for(5.0, 2e-3)
+    2501
+    """
+    return int(math.floor(duration / sample_period + 1e-9)) + 1
+
+
+def classify_outcome(run: SimulationResult, *, growth_factor: float = 1.02) -> Outcome:
+    """The outcome of a run (:class:`~sdfric_ros.core.contracts.Outcome`).
+
+    Parameters
+    ----------
+    run : SimulationResult
+    growth_factor : float
+        ``growing`` once the last half-cycle amplitude exceeds the first by this factor (or the angle
+        left the initial amplitude range by more than that).
+
+    Returns
+    -------
+    Outcome
+        ``rest`` (stuck for ever), ``growing``, ``limit_cycle`` (the last four half-cycle amplitudes
+        agree within 0.1 %) or ``undecided`` (still moving, neither).
+    """
+    if run.at_rest:
+        return Outcome.REST
+    amplitudes = np.abs([e.x - run.control.setpoint for e in run.events if e.kind in (REVERSAL, STICK)])
+    start = abs(float(run.x[0]) - run.control.setpoint)
+    if amplitudes.size >= 2:
+        first = max(start, amplitudes[0]) if run.v[0] == 0.0 else amplitudes[0]
+        if amplitudes[-1] > growth_factor * first:
+            return Outcome.GROWING
+        tail = amplitudes[-4:]
+        if tail.size == 4 and np.ptp(tail) <= 1e-3 * np.max(tail):
+            return Outcome.LIMIT_CYCLE
+    elif np.max(np.abs(run.x - run.control.setpoint)) > growth_factor * max(start, 1e-300) and start > 0:
+        return Outcome.GROWING
+    return Outcome.UNDECIDED

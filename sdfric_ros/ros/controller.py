@@ -1,0 +1,163 @@
+"""``controller``: the sampled P controller u = clamp(-kp (x - setpoint), +-max_effort) as a ROS 2 node.
+
+Subscribes ``/joint_states`` (picks ``joint_name`` from any multi-joint
+message), publishes ``std_msgs/Float64MultiArray`` ``data=[u]`` on
+``/effort_controller/commands`` once per period and ``/diagnostics`` (achieved
+period mean/p99/max, late and missed ticks, stale states, dropped messages).
+kp, setpoint and max_effort are tunable at run time (validated); the sampling
+period is read-only.  The law is :meth:`ControlParameters.command`, the same
+function ``simulate()`` calls.
+
+How the tick is made deterministic in sim mode.  A ROS timer on sim time fires
+when /clock advances, but /clock and /joint_states are separate topics: the
+timer could run before or after the state of the same instant arrived, i.e.
+compute from a stale sample on some runs and not on others.  So in sim mode the
+tick is the state sample itself: the plant publishes x(t_j) stamped t_j = j tau
+(exactly on the controller's grid, both read the same ``sample_period``) and
+waits; the controller answers each new stamp exactly once
+(:meth:`ControllerLogic.sim_tick`) and ignores a re-sent stamp.  That is a timer
+at tau on the sim clock, phase-locked to the data; it cannot be stale, cannot
+miss a tick, and the loop reproduces the offline simulation sample for sample.
+The node clock follows /clock (use_sim_time) for its log and diagnostics stamps.
+The first command waits until the command publisher is matched to a reader, so
+it cannot be lost in discovery (the plant re-sends the waiting state).
+
+Realtime mode: a wall-clock timer at tau samples the latest state; a state
+older than one period is used (a real drive holds too) but counted as stale and
+warned about -- never silently.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from sdfric_ros.core.parameters import ControlParameters
+from sdfric_ros.ros.logic import ControllerLogic, DropCounter, PeriodStats
+from sdfric_ros.ros.node import OK, WARN, ParameterizedNode, check_params_files, diagnostic_array, status
+from sdfric_ros.ros.params import CONTROLLER
+from sdfric_ros.ros.runtime import RELIABLE, run
+
+__all__ = ["ControllerNode", "main"]
+
+
+class ControllerNode(ParameterizedNode):
+    """The P controller; see the module docstring for the sim-mode tick."""
+
+    def __init__(self) -> None:
+        super().__init__("controller", CONTROLLER)
+        self.apply_sim_time()
+        self.joint = self.p("joint_name")
+        self.mode = self.p("time_mode")
+        self.tau = self.p("sample_period")
+        self.logic = ControllerLogic(self._control())
+        self.stats = PeriodStats(self.tau)  # node-clock periods (sim: stamps; realtime: wall)
+        self.wall = PeriodStats(self.tau)  # steady-clock periods of the ticks
+        self.drops = DropCounter()
+        self.latest: tuple[int, float] | None = None  # (stamp ns, position)
+        self.stale = 0
+        self.published = 0
+        self.no_reader = 0
+        self.no_state = 0
+        self._matched = False  # sim mode: the command publisher has had a reader
+        self.add_post_set_parameters_callback(self._on_parameters)
+        self.pub_cmd = self.create_publisher(Float64MultiArray, "/effort_controller/commands", RELIABLE)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE)
+        self.create_subscription(JointState, "/joint_states", self._on_state, RELIABLE)
+        if self.mode == "realtime":
+            self.create_timer(self.tau, self._realtime_tick)
+        self.create_timer(self.p("diagnostic_period"), self._publish_diagnostics, clock=self.steady)
+        self.get_logger().info(f"controller for '{self.joint}' in {self.mode} mode, tau = {self.tau:g} s, "
+                               f"kp = {self.p('kp'):g}")
+
+    def _control(self) -> ControlParameters:
+        return ControlParameters(self.tau, self.p("kp"), self.p("setpoint"), self.p("max_effort"))
+
+    def _on_parameters(self, params: list) -> None:
+        self.logic.control = self._control()
+        self.get_logger().info(f"kp = {self.p('kp'):g}, setpoint = {self.p('setpoint'):g}, "
+                               f"max_effort = {self.p('max_effort'):g}")
+
+    def _send(self, u: float) -> None:
+        self.pub_cmd.publish(Float64MultiArray(data=[u]))
+        self.published += 1
+        self.wall.tick(time.monotonic())
+
+    def _on_state(self, msg: JointState) -> None:
+        x = self.joint_position(msg, self.joint, self.drops)
+        if x is None:
+            return
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        self.latest = (stamp, x)
+        if self.mode != "sim":
+            return
+        if not self._matched:
+            if self.pub_cmd.get_subscription_count() == 0:
+                self.no_reader += 1  # not answered: the plant re-sends this state once we are matched
+                return
+            self._matched = True
+        u = self.logic.sim_tick(stamp, x)
+        if u is not None:
+            self.stats.tick(stamp * 1e-9)
+            self._send(u)
+
+    def _realtime_tick(self) -> None:
+        now = self.get_clock().now().nanoseconds
+        self.stats.tick(now * 1e-9)
+        if self.latest is None:
+            self.no_state += 1
+            return
+        stamp, x = self.latest
+        age = (now - stamp) * 1e-9
+        if age > self.tau:
+            self.stale += 1
+            self.get_logger().warn(f"state is {age * 1e3:.3g} ms old (> tau = {self.tau * 1e3:g} ms): "
+                                   "command from a stale sample", throttle_duration_sec=1.0)
+        self._send(self.logic.command(x))
+
+    def _publish_diagnostics(self) -> None:
+        s = self.stats.summary()
+        w = self.wall.summary()
+        level, message = OK, "running"
+        if self.latest is None:
+            level, message = WARN, f"no state of '{self.joint}' yet"
+        problems = []
+        if self.stale:
+            problems.append(f"{self.stale} stale states")
+        if self.stats.missed:
+            problems.append(f"{self.stats.missed} missed ticks")
+        if self.drops.total:
+            problems.append(f"{self.drops.total} bad states dropped")
+        if self.logic.off_grid:
+            problems.append(f"{self.logic.off_grid} states off the tau grid (plant and controller sample_period "
+                            "differ?)")
+        if problems:
+            level = max(level, WARN)
+            message = ", ".join(problems) if message == "running" else message + "; " + ", ".join(problems)
+        values = [("time_mode", self.mode), ("sample_period", self.tau), ("kp", self.logic.control.kp),
+                  ("setpoint", self.logic.control.setpoint), ("max_effort", self.logic.control.max_effort),
+                  ("commands", self.published), ("ticks", self.stats.ticks),
+                  ("period_mean", s["period_mean"]), ("period_p99", s["period_p99"]), ("period_max", s["period_max"]),
+                  ("wall_period_mean", w["period_mean"]), ("wall_period_p99", w["period_p99"]),
+                  ("wall_period_max", w["period_max"]),
+                  ("late_ticks", self.stats.late), ("missed_ticks", self.stats.missed), ("stale_states", self.stale),
+                  ("ticks_without_state", self.no_state), ("states_before_plant_matched", self.no_reader),
+                  ("off_grid_states", self.logic.off_grid), ("time_jumps_back", self.logic.time_jumps),
+                  *self.drops.items()]
+        self.pub_diag.publish(diagnostic_array(self, [status(f"controller: {self.joint}", self.joint, level, message,
+                                                             values)]))
+
+    def close(self) -> None:
+        self._publish_diagnostics()
+
+
+def main(args: list[str] | None = None) -> int:
+    return run("controller", lambda argv: ControllerNode(), args, prepare=check_params_files)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,331 @@
+"""Start the nodes as separate processes on an isolated ROS domain and collect what they publish.
+
+Used by the integration tests, ``sdfric loop`` (``make demo``) and ``sdfric
+bench ros``.  Each node runs as ``python -m sdfric_ros.ros.<exe> --ros-args
+...`` with ``ROS_DOMAIN_ID`` from :func:`allocate_domain` (10..39, locked with
+a file so concurrent runs of this module never share one) and
+``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``.  A :class:`Collector` node in this
+process records /joint_states, /effort_controller/commands and /diagnostics.
+rclpy is imported only when a collector is made.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterable, Sequence
+
+from sdfric_ros.core.diagnostics import from_text, to_text
+
+DOMAIN_RANGE = range(10, 40)
+LOCK_DIR = Path(os.environ.get("TMPDIR", "/tmp"))
+
+
+class Domain:
+    """A ROS_DOMAIN_ID held (file lock) for the lifetime of this object."""
+
+    def __init__(self, domain_id: int, fh) -> None:
+        self.id, self._fh = domain_id, fh
+
+    def release(self) -> None:
+        if self._fh is not None:
+            fcntl.flock(self._fh, fcntl.LOCK_UN)
+            self._fh.close()
+            self._fh = None
+
+    def __enter__(self) -> "Domain":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+
+def allocate_domain(candidates: Sequence[int] = DOMAIN_RANGE) -> Domain:
+    """Lock a free domain id from ``candidates`` (random order); RuntimeError if all are taken."""
+    ids = list(candidates)
+    random.shuffle(ids)
+    for domain_id in ids:
+        fh = open(LOCK_DIR / f"sdfric_ros_domain_{domain_id}.lock", "w")
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.close()
+            continue
+        return Domain(domain_id, fh)
+    raise RuntimeError(f"no free ROS_DOMAIN_ID in {ids}")
+
+
+def ros_env(domain_id: int, base: dict | None = None) -> dict:
+    """Environment for a node process: isolated domain, localhost discovery, ament index of the venv."""
+    env = dict(os.environ if base is None else base)
+    env["ROS_DOMAIN_ID"] = str(domain_id)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["PYTHONUNBUFFERED"] = "1"
+    prefix = sys.prefix
+    paths = [p for p in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    if prefix not in paths:
+        env["AMENT_PREFIX_PATH"] = os.pathsep.join([prefix, *paths])
+    return env
+
+
+def node_command(exe: str, params_files: Iterable[str | Path] = (), overrides: dict | None = None,
+                 executable: str | None = None) -> list[str]:
+    """The argv that runs one node (``python -m sdfric_ros.ros.<exe>``, or an installed ``executable``)."""
+    argv = [executable] if executable else [sys.executable, "-m", f"sdfric_ros.ros.{exe}"]
+    argv.append("--ros-args")
+    for f in params_files:
+        argv += ["--params-file", str(f)]
+    for k, v in (overrides or {}).items():
+        argv += ["-p", f"{k}:={to_text(v)}"]
+    return argv
+
+
+@dataclass
+class Proc:
+    """A started node process; its output goes to files (no pipe can fill up)."""
+
+    name: str
+    popen: subprocess.Popen
+    log: Path
+
+    def output(self) -> str:
+        try:
+            return self.log.read_text(errors="replace")
+        except OSError:
+            return ""
+
+    def terminate(self, sig: int = signal.SIGTERM, timeout: float = 5.0) -> float:
+        """Send ``sig``; return the seconds until the process exited (kill after ``timeout``)."""
+        if self.popen.poll() is not None:
+            return 0.0
+        t0 = time.monotonic()
+        self.popen.send_signal(sig)
+        try:
+            self.popen.wait(timeout)
+        except subprocess.TimeoutExpired:
+            self.popen.kill()
+            self.popen.wait()
+        return time.monotonic() - t0
+
+
+def start(name: str, argv: list[str], env: dict, log_dir: Path) -> Proc:
+    """Start one process; stdout and stderr go to ``<log_dir>/<name>.log``."""
+    log = Path(log_dir) / f"{name}.log"
+    fh = open(log, "wb")
+    popen = subprocess.Popen(argv, env=env, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+    fh.close()
+    return Proc(name, popen, log)
+
+
+@dataclass
+class Samples:
+    """Joint states of one joint as received: header stamps [ns] and values."""
+
+    stamps: list[int] = field(default_factory=list)
+    x: list[float] = field(default_factory=list)
+    v: list[float] = field(default_factory=list)
+    effort: list[float] = field(default_factory=list)
+    arrivals: list[float] = field(default_factory=list)  # time.monotonic() at reception (rates only)
+
+
+class Collector:
+    """An rclpy node in this process on its own context: records what the loop publishes."""
+
+    def __init__(self, domain_id: int, joint: str = "disk_joint", name: str = "collector",
+                 states: bool = True) -> None:
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.signals import SignalHandlerOptions
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64MultiArray
+
+        from sdfric_ros.ros.runtime import RELIABLE, RELIABLE_ALL, make_executor
+        self._rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node(name, context=self.context)
+        self.joint = joint
+        self.samples = Samples()
+        self.stamps_seen: set[int] = set()
+        self.duplicates = 0
+        self.commands: list[list[float]] = []
+        self.status: dict[str, dict] = {}  # last status per name: {"level", "message", **values}
+        self.status_count: dict[str, int] = {}
+        if states:
+            self.node.create_subscription(JointState, "/joint_states", self._on_state, RELIABLE_ALL)
+            self.node.create_subscription(Float64MultiArray, "/effort_controller/commands",
+                                          lambda m: self.commands.append(list(m.data)), RELIABLE_ALL)
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, RELIABLE)
+        self.executor = make_executor(self.context)
+        self.executor.add_node(self.node)
+
+    def _on_state(self, msg) -> None:
+        if self.joint not in msg.name:
+            return
+        i = list(msg.name).index(self.joint)
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if stamp in self.stamps_seen:
+            self.duplicates += 1
+            return
+        self.stamps_seen.add(stamp)
+        s = self.samples
+        s.stamps.append(stamp)
+        s.x.append(msg.position[i])
+        s.v.append(msg.velocity[i] if len(msg.velocity) > i else float("nan"))
+        s.effort.append(msg.effort[i] if len(msg.effort) > i else float("nan"))
+        s.arrivals.append(time.monotonic())
+
+    def _on_diag(self, msg) -> None:
+        for st in msg.status:
+            d = {kv.key: from_text(kv.value) for kv in st.values}
+            d["level"] = int.from_bytes(st.level, "little") if isinstance(st.level, bytes) else int(st.level)
+            d["message"] = st.message
+            self.status[st.name] = d
+            self.status_count[st.name] = self.status_count.get(st.name, 0) + 1
+
+    def spin_until(self, condition: Callable[[], bool], timeout: float, procs: Sequence[Proc] = ()) -> bool:
+        """Spin until ``condition()`` (True) or ``timeout`` seconds or a process died (False)."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.02)
+            if condition():
+                return True
+            if any(p.popen.poll() is not None for p in procs):
+                self.executor.spin_once(timeout_sec=0.05)
+                return condition()
+        return False
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self._rclpy.shutdown(context=self.context)
+
+
+@dataclass
+class LoopRun:
+    """A sim-mode run of the three processes and what was collected."""
+
+    samples: Samples
+    commands: list[list[float]]
+    status: dict[str, dict]
+    outputs: dict[str, str]
+    returncodes: dict[str, int | None]
+    stop_seconds: dict[str, float]
+    wall_seconds: float  # from sample 0 to the last sample (collector arrival times)
+    completed: bool
+
+    @property
+    def monitor(self) -> dict:
+        return next((v for k, v in self.status.items() if k.startswith("monitor:")), {})
+
+
+def run_loop(params_files: Sequence[str | Path], duration: float, *, overrides: dict | None = None,
+             log_dir: str | Path, timeout: float = 120.0, executables: dict[str, str] | None = None,
+             domain_id: int | None = None, collect_states: bool = True) -> LoopRun:
+    """Plant, controller and monitor in sim mode for ``duration`` simulated seconds; collect everything.
+
+    The plant waits for three /joint_states readers (controller, monitor and the
+    collector) before sample 0, so every sample from 0 on is seen.  With
+    ``collect_states=False`` (the benchmark) the collector only listens to
+    /diagnostics and is not a reader of the loop's topics.  Returns once
+    the plant has finished and the monitor has reported on every sample.
+    """
+    log_dir = Path(log_dir)
+    log_dir.mkdir(parents=True, exist_ok=True)
+    domain = allocate_domain() if domain_id is None else Domain(domain_id, None)
+    procs: list[Proc] = []
+    collector = None
+    try:
+        env = ros_env(domain.id)
+        common = {"time_mode": "sim", **(overrides or {})}
+        # a recording monitor reads /joint_states twice (its estimator and its recorder's raw subscription):
+        # the plant must wait for that reader too, or the collector may not be matched yet at sample 0
+        recorder_reads = int(bool(common.get("record")) and
+                             "/joint_states" in common.get("record_topics", ["/joint_states"]))
+        readers = 2 + recorder_reads
+        plant_over = {**common, "sim_duration": float(duration),
+                      "min_subscribers": readers + (1 if collect_states else 0)}
+        collector = Collector(domain.id, joint=str(common.get("joint_name", "disk_joint")), states=collect_states)
+        exes = executables or {}
+        for name, over in (("controller", common), ("monitor", common)):
+            procs.append(start(name, node_command(name, params_files, over, exes.get(name)), env, log_dir))
+        # the plant last, once the collector sees the controller's command publisher (so it records
+        # every command from the first one) and both readers of /joint_states
+        node = collector.node
+        collector.spin_until(lambda: node.count_publishers("/effort_controller/commands") >= 1 and
+                             node.count_subscribers("/joint_states") >= readers, timeout, procs)
+        procs.insert(0, start("plant", node_command("plant", params_files, plant_over, exes.get("plant")), env,
+                              log_dir))
+        expected: list[int] = []
+
+        def done() -> bool:
+            s = collector.samples
+            plant = next((v for k, v in collector.status.items() if k.startswith("plant:")), {})
+            if plant.get("finished") and not expected:
+                expected.append(int(plant["sample"]) + 1)
+            mon = next((v for k, v in collector.status.items() if k.startswith("monitor:")), {})
+            return bool(expected) and (len(s.stamps) >= expected[0] or not collect_states) and \
+                mon.get("n_samples", -1) >= expected[0]
+
+        ok = collector.spin_until(done, timeout, procs)
+        arrivals = collector.samples.arrivals
+        wall = arrivals[-1] - arrivals[0] if len(arrivals) > 1 else 0.0
+        stop = {p.name: p.terminate() for p in procs}
+        collector.spin_until(lambda: False, 0.1)
+        return LoopRun(collector.samples, collector.commands, dict(collector.status),
+                       {p.name: p.output() for p in procs}, {p.name: p.popen.returncode for p in procs}, stop,
+                       wall, ok)
+    finally:
+        for p in procs:
+            if p.popen.poll() is None:
+                p.popen.kill()
+                p.popen.wait()
+        if collector is not None:
+            collector.close()
+        domain.release()
+
+
+def run_realtime(params_files: Sequence[str | Path], seconds: float, *, overrides: dict | None = None,
+                 log_dir: str | Path, nodes: Sequence[str] = ("plant", "controller", "monitor"),
+                 timeout: float = 60.0) -> dict[str, dict]:
+    """The nodes in realtime mode for ``seconds`` of wall time after the first command.
+
+    Returns the last status of every node received while all of them were running.
+    """
+    log_dir = Path(log_dir)
+    log_dir.mkdir(parents=True, exist_ok=True)
+    procs: list[Proc] = []
+    with allocate_domain() as domain:
+        collector = Collector(domain.id, states=False)
+        try:
+            env = ros_env(domain.id)
+            over = {"time_mode": "realtime", **(overrides or {})}
+            for name in nodes:
+                procs.append(start(name, node_command(name, params_files, over), env, log_dir))
+
+            def commands() -> int:
+                c = next((v for k, v in collector.status.items() if k.startswith("controller:")), {})
+                return int(c.get("commands") or 0)
+
+            if not collector.spin_until(lambda: commands() > 0, timeout, procs):
+                raise RuntimeError("realtime loop did not start: " + " | ".join(p.output()[-300:] for p in procs))
+            t_end = time.monotonic() + seconds
+            collector.spin_until(lambda: time.monotonic() >= t_end, seconds + 5, procs)
+            snapshot = dict(collector.status)  # before any node stops (a stopped plant makes states stale)
+            for p in procs:
+                p.terminate()
+            return snapshot
+        finally:
+            for p in procs:
+                if p.popen.poll() is None:
+                    p.popen.kill()
+                    p.popen.wait()
+            collector.close()

@@ -1,0 +1,341 @@
+"""Pure logic of the three nodes (plant, controller, monitor) -- no rclpy here.
+
+The rclpy nodes (:mod:`sdfric_ros.ros.plant`, ``controller``, ``monitor``) are thin wrappers: they convert
+messages to plain numbers, call these classes and publish what they return.
+Everything here is testable without a ROS graph.
+
+* :func:`pick_joint` / :func:`check_command` validate incoming data and raise
+  :class:`Dropped` with a kind (``empty``, ``missing_joint``,
+  ``length_mismatch``, ``non_finite``) that the nodes count in diagnostics.
+* :class:`PlantModel` holds the disk state and integrates it exactly with
+  :func:`sdfric_ros.core.simulator.propagate` -- per lockstep sample (sim mode) or
+  over any real elapsed time with the held torque (realtime mode).
+* :class:`ControllerLogic` is the P law (:meth:`ControlParameters.command`) plus
+  the one-command-per-sample bookkeeping of the sim-mode lockstep.
+* :class:`PeriodStats` measures achieved periods (mean, p99, max, late, missed).
+* :class:`MonitorLogic` runs :class:`~sdfric_ros.core.envelope.EnvelopeEstimator` on
+  header stamps and compares it with :func:`sdfric_ros.core.point_analysis.analytic` and
+  :func:`~sdfric_ros.core.point_analysis.predicted_envelope` (the same as ``sdfric analyze``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter, deque
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from sdfric_ros.core.contracts import DECIDED_ENVELOPES
+from sdfric_ros.core.envelope import EnvelopeEstimate, EnvelopeEstimator
+from sdfric_ros.core.parameters import ControlParameters, DiskParameters, InitialState
+from sdfric_ros.core.point_analysis import PredictedEnvelope, analytic, finite_or_none, predicted_envelope
+from sdfric_ros.core.simulator import REVERSAL, STICK, propagate
+
+__all__ = ["DROP_KINDS", "Dropped", "pick_joint", "check_command", "DropCounter", "PlantModel", "stamp_ns",
+           "PeriodStats", "ControllerLogic", "Theory", "theory", "MonitorLogic"]
+
+DROP_KINDS = ("empty", "missing_joint", "length_mismatch", "non_finite")
+
+
+class Dropped(ValueError):
+    """An incoming message is unusable; ``kind`` is one of :data:`DROP_KINDS`."""
+
+    def __init__(self, kind: str, reason: str) -> None:
+        super().__init__(reason)
+        self.kind = kind
+
+
+def pick_joint(names: Sequence[str], position: Sequence[float], velocity: Sequence[float],
+               effort: Sequence[float], joint: str) -> tuple[float, float | None, float | None]:
+    """``(position, velocity or None, effort or None)`` of ``joint`` in a JointState's arrays.
+
+    ``velocity`` and ``effort`` may be empty (sensor_msgs/JointState allows it);
+    otherwise every array must have one entry per name.
+
+    >>> pick_joint(["a", "disk_joint"], [1.0, 2.0], [], [0.1, 0.2], "disk_joint")
+    (2.0, None, 0.2)
+    >>> try:
+    ...     pick_joint(["a"], [1.0], [], [], "disk_joint")
+    ... except Dropped as exc:
+    ...     print(exc.kind, "-", exc)
+    missing_joint - JointState has no joint 'disk_joint' (names: a)
+    """
+    if len(names) == 0 or len(position) == 0:
+        raise Dropped("empty", "JointState with empty name or position array")
+    if len(position) != len(names) or (len(velocity) not in (0, len(names))) or \
+            (len(effort) not in (0, len(names))):
+        raise Dropped("length_mismatch", f"JointState arrays of mismatched length: {len(names)} names, "
+                                         f"{len(position)} positions, {len(velocity)} velocities, "
+                                         f"{len(effort)} efforts")
+    try:
+        i = list(names).index(joint)
+    except ValueError:
+        shown = ", ".join(list(names)[:8])
+        raise Dropped("missing_joint", f"JointState has no joint {joint!r} (names: {shown})") from None
+    x = float(position[i])
+    v = float(velocity[i]) if len(velocity) else None
+    e = float(effort[i]) if len(effort) else None
+    if not math.isfinite(x) or (v is not None and not math.isfinite(v)) or (e is not None and not math.isfinite(e)):
+        raise Dropped("non_finite", f"JointState of {joint!r} is not finite: position {x}, velocity {v}, "
+                                    f"effort {e}")
+    return x, v, e
+
+
+def check_command(data: Sequence[float], n_joints: int = 1) -> float:
+    """The torque of a Float64MultiArray command ``data=[u]`` (one entry per driven joint)."""
+    if len(data) == 0:
+        raise Dropped("empty", "command with an empty data array")
+    if len(data) != n_joints:
+        raise Dropped("length_mismatch", f"command with {len(data)} entries, expected {n_joints}")
+    u = float(data[0])
+    if not math.isfinite(u):
+        raise Dropped("non_finite", f"command {u} is not finite")
+    return u
+
+
+class DropCounter:
+    """Counts dropped messages per kind (reported as ``dropped_<kind>`` diagnostics keys)."""
+
+    def __init__(self) -> None:
+        self.counts: Counter[str] = Counter()
+
+    def add(self, kind: str) -> None:
+        self.counts[kind] += 1
+
+    @property
+    def total(self) -> int:
+        return sum(self.counts.values())
+
+    def items(self, prefix: str = "dropped") -> list[tuple[str, str]]:
+        return [(f"{prefix}_{k}", str(self.counts.get(k, 0))) for k in DROP_KINDS]
+
+
+# --- plant ---------------------------------------------------------------------------------------
+
+class PlantModel:
+    """The disk, integrated exactly with the held torque (never an ODE step).
+
+    Sim mode: :meth:`step` advances one sampling period with the command of the
+    current sample (exactly what :func:`~sdfric_ros.core.simulator.simulate` does,
+    so the lockstep loop reproduces it sample for sample).  Realtime mode:
+    :meth:`advance_to` integrates over any elapsed time with the held torque.
+
+    >>> from sdfric_ros.core.simulator import simulate
+    >>> disk, ctrl, init = DiskParameters(7.58e-5, 1e-4, 1.05e-2), ControlParameters(2e-3, 0.5), InitialState(0.4)
+    >>> plant = PlantModel(disk, init, 2e-3)
+    >>> for _ in range(100):
+    ...     plant.step(ctrl.command(plant.x))
+    >>> bool(plant.x == simulate(disk, ctrl, init, 0.2).x[-1])
+    True
+    """
+
+    def __init__(self, disk: DiskParameters, initial: InitialState, sample_period: float) -> None:
+        self.disk = disk
+        self.sample_period = float(sample_period)
+        self.j = 0
+        self.t = 0.0
+        self.u = 0.0  # the torque held now
+        self.applied = 0.0  # the torque held over the interval that ended at t (JointState effort)
+        self.n_reversals = 0
+        self.n_sticks = 0
+        self.reset(initial)
+
+    def reset(self, initial: InitialState) -> None:
+        """Back to the initial state (time goes on)."""
+        self.x = float(initial.position)
+        self.v = float(initial.velocity)
+
+    def _integrate(self, u: float, dt: float) -> None:
+        d = self.disk
+        self.x, self.v, _, _, kind, _ = propagate(self.x, self.v, u, dt, d.inertia, d.viscous_damping,
+                                                  d.coulomb_friction)
+        if kind == REVERSAL:
+            self.n_reversals += 1
+        elif kind == STICK:
+            self.n_sticks += 1
+
+    def step(self, u: float) -> None:
+        """Sim mode: hold ``u`` over [t_j, t_{j+1}) and move to sample j + 1 (t = (j + 1) tau)."""
+        self._integrate(u, self.sample_period)
+        self.u = self.applied = u
+        self.j += 1
+        self.t = self.j * self.sample_period
+
+    def advance_to(self, t: float) -> None:
+        """Realtime mode: integrate from the current time to ``t`` [s] with the held torque."""
+        dt = t - self.t
+        if dt > 0.0:
+            self._integrate(self.u, dt)
+            self.t = t
+            self.applied = self.u
+
+    def hold(self, u: float) -> None:
+        """Realtime mode: a new torque from now on (call :meth:`advance_to` first)."""
+        self.u = u
+
+
+def stamp_ns(t: float) -> int:
+    """Seconds to integer nanoseconds (header stamps)."""
+    return int(round(t * 1e9))
+
+
+# --- controller ----------------------------------------------------------------------------------
+
+class PeriodStats:
+    """Achieved tick periods: mean, p99, max, late ticks (> 1.5 tau) and missed ticks."""
+
+    def __init__(self, nominal: float, window: int = 20000) -> None:
+        self.nominal = float(nominal)
+        self.periods: deque[float] = deque(maxlen=window)
+        self.late = 0
+        self.missed = 0
+        self.ticks = 0
+        self._last: float | None = None
+
+    def tick(self, t: float) -> float | None:
+        """Record a tick at time ``t`` [s]; returns the period since the previous tick."""
+        self.ticks += 1
+        last, self._last = self._last, t
+        if last is None:
+            return None
+        period = t - last
+        self.periods.append(period)
+        if period > 1.5 * self.nominal:
+            self.late += 1
+            self.missed += max(0, int(round(period / self.nominal)) - 1)
+        return period
+
+    def summary(self) -> dict[str, float | None]:
+        if not self.periods:
+            return {"period_mean": None, "period_p99": None, "period_max": None}
+        a = np.fromiter(self.periods, dtype=float)
+        return {"period_mean": float(a.mean()), "period_p99": float(np.percentile(a, 99)),
+                "period_max": float(a.max())}
+
+
+class ControllerLogic:
+    """The P law and the sim-mode rule "exactly one command per state sample".
+
+    In sim mode the tick *is* the arrival of a new state sample: the plant
+    publishes x(t_j) stamped t_j = j tau and waits, so a command is computed
+    from each new stamp exactly once (a re-sent state with the same stamp gets
+    no second command), and never from an older state.
+    """
+
+    def __init__(self, control: ControlParameters) -> None:
+        self.control = control
+        self.last_stamp: int | None = None
+        self.off_grid = 0
+        self.time_jumps = 0
+
+    def command(self, x: float) -> float:
+        return self.control.command(x)
+
+    def sim_tick(self, stamp: int, x: float) -> float | None:
+        """The command for the state sample stamped ``stamp`` [ns], or None if it was already served."""
+        last = self.last_stamp
+        if last is not None:
+            if stamp == last:
+                return None
+            if stamp < last:  # the plant restarted: a new run
+                self.time_jumps += 1
+            else:
+                step = (stamp - last) * 1e-9
+                if abs(step - self.control.sample_period) > 1e-6 * self.control.sample_period + 2e-9:
+                    self.off_grid += 1
+        self.last_stamp = stamp
+        return self.command(x)
+
+
+# --- monitor -------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Theory:
+    """The theory for one parameter set: the analytic keys and the envelope predicted from ``|x0|``."""
+
+    keys: dict
+    predicted: PredictedEnvelope
+
+    @property
+    def envelope(self) -> str:
+        return self.predicted.envelope
+
+
+def theory(disk: DiskParameters, control: ControlParameters, x0: float, velocity_amplitude: float) -> Theory:
+    """``analytic`` for these parameters and the envelope predicted for the initial amplitude ``x0``."""
+    return Theory(dict(analytic("monitor", disk, control, x0, velocity_amplitude)),
+                  predicted_envelope(disk, control, x0))
+
+
+class MonitorLogic:
+    """Envelope estimation on header stamps, beside the theory for the current parameters."""
+
+    def __init__(self, disk: DiskParameters, control: ControlParameters, x0: float, velocity_amplitude: float,
+                 hysteresis: float = 1e-6, rest_time: float = 0.05) -> None:
+        self.hysteresis, self.rest_time = hysteresis, rest_time
+        self.set_parameters(disk, control, x0, velocity_amplitude)
+        self.reset()
+
+    def set_parameters(self, disk: DiskParameters, control: ControlParameters, x0: float,
+                       velocity_amplitude: float) -> None:
+        self.disk, self.control, self.x0, self.velocity_amplitude = disk, control, x0, velocity_amplitude
+        self.theory = theory(disk, control, x0, velocity_amplitude)
+
+    def reset(self) -> None:
+        self.estimator = EnvelopeEstimator(self.control.setpoint, self.hysteresis, self.rest_time)
+        self.t0: int | None = None
+        self.last_stamp: int | None = None
+        self.out_of_order = 0
+        self.last_x: float | None = None
+        self.last_command: float | None = None
+        self.n_commands = 0
+
+    def update(self, stamp: int, x: float) -> None:
+        """Feed one sample; ``stamp`` is the header stamp [ns] (never the arrival time)."""
+        if self.t0 is None:
+            self.t0 = stamp
+        if self.last_stamp is not None and stamp <= self.last_stamp:
+            self.out_of_order += 1  # repeated (re-sent) or older stamp: the estimator ignores it
+            return
+        self.last_stamp = stamp
+        self.last_x = x
+        self.estimator.update((stamp - self.t0) * 1e-9, x)
+
+    def command(self, u: float) -> None:
+        self.last_command = u
+        self.n_commands += 1
+
+    def estimate(self) -> EnvelopeEstimate:
+        return self.estimator.estimate()
+
+    def report(self) -> tuple[dict, bool | None]:
+        """The diagnostics key/values and whether observation and theory agree (None: undecided yet).
+
+        The predicted envelope is classified from the measured first amplitude once there is one
+        (as ``sdfric analyze`` does), from ``|x0|`` before.
+        """
+        e = self.estimate()
+        th = self.theory.predicted
+        if e.amplitudes:
+            th = predicted_envelope(self.disk, self.control, e.amplitudes[0])
+        agree = (e.envelope == th.envelope) if e.envelope in DECIDED_ENVELOPES else None
+        kp = self.control.kp
+        out = {
+            "envelope": e.envelope, "r": finite_or_none(e.r), "c": finite_or_none(e.c), "q": finite_or_none(e.q),
+            "limit_cycle_amplitude": finite_or_none(e.limit_cycle_amplitude),
+            "delta": finite_or_none(e.delta), "fc_identified": finite_or_none(e.friction(kp)),
+            "t_rest": finite_or_none(e.t_rest), "x_rest": finite_or_none(e.x_rest),
+            "n_amplitudes": len(e.amplitudes), "n_samples": e.n_samples,
+            "t_last": None if self.last_stamp is None or self.t0 is None else (self.last_stamp - self.t0) * 1e-9,
+            "last_position": self.last_x, "last_command": self.last_command, "n_commands": self.n_commands,
+            "repeated_stamps": self.out_of_order,
+            "theory_envelope": th.envelope, "theory_r": finite_or_none(th.r), "theory_c": finite_or_none(th.c),
+            "theory_delta": finite_or_none(th.delta),
+        }
+        for key in ("theta", "p", "sigma", "rho", "vartheta", "region", "frictionless_stable", "df_stable",
+                    "coulomb_stable", "x0_cr", "kp_cr"):
+            out[f"theory_{key}"] = self.theory.keys[key]
+        out["agree"] = agree
+        return out, agree

@@ -1,0 +1,133 @@
+"""``monitor``: the envelope of the vibration, observed and predicted, on ``/diagnostics``.
+
+Subscribes ``/joint_states`` (picks ``joint_name``) and
+``/effort_controller/commands``; feeds :class:`sdfric_ros.ros.logic.MonitorLogic`
+(the :class:`~sdfric_ros.core.envelope.EnvelopeEstimator` of ``sdfric analyze``)
+with the **header stamps**, never arrival times, so live, replayed and offline
+analysis of the same data agree.  Every ``diagnostic_period`` (steady clock,
+so a final status still comes after the plant stopped) it publishes one
+DiagnosticStatus for the joint, named ``monitor: <joint>``: envelope class, r,
+c, unstable limit-cycle amplitude, identified Delta and fC ~ kp Delta, time to
+rest, and beside them the theory for the current parameters
+(:func:`sdfric_ros.core.point_analysis.analytic`: frictionless, describing-function and Eq. 24 verdicts,
+x0_cr, the predicted envelope) and ``agree``.  The theory uses
+``initial_position - setpoint`` as the initial amplitude.  Changing kp,
+setpoint or the disk at run time recomputes the theory; a new setpoint also
+restarts the estimation.
+
+Bag recording (``record:=true``; ``bag_dir``, ``record_topics``, ``compression``,
+``chunk_size``, ``flush_period``): :class:`sdfric_ros.ros.recorder.BagRecorder` adds raw
+subscriptions to this node and writes on its own thread, so it never changes
+what the monitor computes.  Every status also carries the loop parameters
+(``sample_period``, ``inertia``, ...), so ``sdfric analyze`` of the bag finds the
+theory without a config.  The final status, published at shutdown, is written
+into the bag directly (the executor no longer runs then) before the bag is closed.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from diagnostic_msgs.msg import DiagnosticArray
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from sdfric_ros.core.diagnostics import LOOP_PARAMETERS, TEXT_PARAMETERS
+from sdfric_ros.core.parameters import ControlParameters, DiskParameters
+from sdfric_ros.ros.logic import DropCounter, MonitorLogic
+from sdfric_ros.ros.node import ERROR, OK, WARN, ParameterizedNode, check_params_files, diagnostic_array, status
+from sdfric_ros.ros.params import MONITOR
+from sdfric_ros.ros.recorder import BagRecorder
+from sdfric_ros.ros.runtime import RELIABLE, RELIABLE_ALL, run
+
+__all__ = ["MonitorNode", "main"]
+
+
+class MonitorNode(ParameterizedNode):
+    """Envelope estimation and theory for one joint."""
+
+    def __init__(self) -> None:
+        super().__init__("monitor", MONITOR)
+        self.apply_sim_time()
+        self.joint = self.p("joint_name")
+        self.mode = self.p("time_mode")
+        self.logic = MonitorLogic(*self._theory_inputs(), hysteresis=self.p("hysteresis"),
+                                  rest_time=self.p("rest_time"))
+        self.drops = DropCounter()
+        self.command_drops = DropCounter()
+        self.add_post_set_parameters_callback(self._on_parameters)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE)
+        self.create_subscription(JointState, "/joint_states", self._on_state, RELIABLE_ALL)
+        self.create_subscription(Float64MultiArray, "/effort_controller/commands", self._on_command, RELIABLE_ALL)
+        self.recorder = BagRecorder.from_parameters(self)  # None unless record:=true
+        # raw subscriptions fail under this rclpy wheel's EventsExecutor (see make_executor)
+        self.executor_kind = "single" if self.recorder is not None else None
+        self.create_timer(self.p("diagnostic_period"), self._publish_diagnostics, clock=self.steady)
+        self.get_logger().info(f"monitor for '{self.joint}' ({self.mode} mode); theory: "
+                               f"{self.logic.theory.envelope} envelope")
+
+    def _theory_inputs(self) -> tuple[DiskParameters, ControlParameters, float, float]:
+        disk = DiskParameters(self.p("inertia"), self.p("viscous_damping"), self.p("coulomb_friction"))
+        control = ControlParameters(self.p("sample_period"), self.p("kp"), self.p("setpoint"), self.p("max_effort"))
+        return disk, control, self.p("initial_position") - self.p("setpoint"), self.p("velocity_amplitude")
+
+    def _on_parameters(self, params: list) -> None:
+        old_setpoint = self.logic.control.setpoint
+        self.logic.set_parameters(*self._theory_inputs())
+        if self.logic.control.setpoint != old_setpoint:
+            self.logic.reset()
+
+    def _on_state(self, msg: JointState) -> None:
+        x = self.joint_position(msg, self.joint, self.drops)
+        if x is None:
+            return
+        self.logic.update(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec, x)
+
+    def _on_command(self, msg: Float64MultiArray) -> None:
+        u = self.command_value(msg, self.command_drops)
+        if u is None:
+            return
+        self.logic.command(u)
+
+    def _publish_diagnostics(self) -> DiagnosticArray:
+        values, agree = self.logic.report()
+        env = values["envelope"]
+        th = values["theory_envelope"]
+        if values["n_samples"] == 0:
+            level, message = WARN, f"no state of '{self.joint}' yet"
+        elif agree is None:
+            level, message = OK, f"observed {env}; theory {th}"
+        elif agree:
+            level, message = OK, f"observed {env} = theory {th}"
+        else:
+            level, message = ERROR, f"observed {env} but theory says {th}"
+        if self.drops.total or self.command_drops.total:
+            level = max(level, WARN)
+            message += f"; dropped {self.drops.total} states, {self.command_drops.total} commands"
+        if self.recorder is not None:
+            rec = self.recorder.status()
+            if "bag_error" in rec:
+                level = max(level, ERROR)
+                message += f"; recording failed: {rec['bag_error']}"
+        # the parameters the theory used, so a recorded bag carries them (sdfric analyze reads these)
+        params = [*((name, self.p(name)) for name in TEXT_PARAMETERS), *((name, self.p(name)) for name in LOOP_PARAMETERS)]
+        items = [("joint", self.joint), *params, *values.items(), *self.drops.items(),
+                 *self.command_drops.items("dropped_command"),
+                 *(self.recorder.status().items() if self.recorder is not None else ())]
+        msg = diagnostic_array(self, [status(f"monitor: {self.joint}", self.joint, level, message, items)])
+        self.pub_diag.publish(msg)
+        return msg
+
+    def close(self) -> None:
+        msg = self._publish_diagnostics()
+        if self.recorder is not None:
+            self.recorder.record("/diagnostics", msg)  # the spin loop has ended: write it ourselves
+            self.recorder.close()
+
+
+def main(args: list[str] | None = None) -> int:
+    return run("monitor", lambda argv: MonitorNode(), args, prepare=check_params_files)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,175 @@
+"""Parameter specifications of the ROS 2 nodes (docs/design.md, "Parameters") -- pure, no rclpy.
+
+One table describes every node parameter, recording ones included: type,
+default, description, allowed range and whether it is read-only.  The rclpy
+wrappers turn a :class:`Spec` into a ``ParameterDescriptor``
+(``FloatingPointRange`` / ``IntegerRange``) and use :func:`validate` both at
+start-up and in the on-set-parameters callback, so the one-line messages at
+start and the rejection reasons at run time are the same text.  Names and point
+A defaults agree with ``config/sdfric.yaml`` and with
+:mod:`sdfric_ros.core.config` (which reads the same YAML for the CLI).
+
+>>> validate(SPECS["kp"], -1.0)
+'kp = -1 is out of range: allowed 0 <= kp <= 1e+06 (finite)'
+>>> validate(SPECS["time_mode"], "fast")
+"time_mode = 'fast' is not allowed: allowed sim, realtime"
+>>> validate(SPECS["record_topics"], ["/joint_states", 3])
+"record_topics = ['/joint_states', 3] has the wrong type: expected a list of strings; allowed a list of topic names"
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Iterable
+
+from sdfric_ros.bags.interfaces import TOPIC_TYPES
+from sdfric_ros.bags.records import COMPRESSIONS
+from sdfric_ros.core.contracts import TABLE1_VELOCITY_AMPLITUDE
+from sdfric_ros.core.errors import ParameterError
+from sdfric_ros.core.parameters import check_real, describe_range
+
+__all__ = ["TIME_MODES", "Spec", "SPECS", "PLANT", "CONTROLLER", "MONITOR", "RECORDING", "RECORDER",
+           "DEFAULT_RECORD_TOPICS", "specs_for", "validate"]
+
+TIME_MODES = ("sim", "realtime")
+#: The topics a recording monitor records by default.
+DEFAULT_RECORD_TOPICS = tuple(t for t in TOPIC_TYPES if t != "/clock")
+
+
+@dataclass(frozen=True)
+class Spec:
+    """One parameter: ``kind`` is ``float``, ``int``, ``str``, ``bool`` or ``list`` (of strings)."""
+
+    name: str
+    kind: type
+    default: object
+    description: str
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False
+    allow_inf: bool = False
+    read_only: bool = False
+    choices: tuple[str, ...] | None = None
+
+    def allowed(self) -> str:
+        """Human-readable allowed values (used in every error message)."""
+        if self.kind is bool:
+            return "true or false"
+        if self.kind is list:
+            return "a list of topic names"
+        if self.kind is str:
+            return ", ".join(self.choices) if self.choices else "a non-empty string"
+        if self.kind is int:
+            return f"integer {self.low:g} <= {self.name} <= {self.high:g}"
+        return describe_range(self.name, low=self.low, high=self.high, low_open=self.low_open,
+                              allow_inf=self.allow_inf)
+
+
+def _f(name: str, default: float, description: str, low: float | None, high: float | None, **kw) -> Spec:
+    return Spec(name, float, float(default), description, low, high, **kw)
+
+
+_ALL = [
+    # the disk (plant integrates it; monitor computes the theory from it)
+    _f("inertia", 7.58e-5, "disk inertia m [kg m^2]", 0.0, 1e3, low_open=True),
+    _f("viscous_damping", 1e-4, "viscous damping b [N m s]", 0.0, 1e3),
+    _f("coulomb_friction", 1.05e-2, "Coulomb friction torque fC [N m]", 0.0, 1e3),
+    _f("initial_position", 0.4, "initial angle x0 [rad] (also the start after ~/reset)", -1e6, 1e6),
+    _f("initial_velocity", 0.0, "initial angular velocity v0 [rad/s]", -1e6, 1e6),
+    # the controller
+    _f("sample_period", 2e-3, "sampling period tau [s] (sim mode: the lockstep step)", 0.0, 10.0,
+       low_open=True, read_only=True),
+    _f("kp", 0.5, "proportional gain kp [N m/rad]", 0.0, 1e6),
+    _f("setpoint", 0.0, "desired angle x_d [rad]", -1e6, 1e6),
+    _f("max_effort", math.inf, "torque clamp |u| <= max_effort [N m] (.inf: none)", 0.0, math.inf,
+       low_open=True, allow_inf=True),
+    # common
+    Spec("joint_name", str, "disk_joint", "joint to drive / observe in a multi-joint JointState",
+         read_only=True),
+    Spec("time_mode", str, "sim", "sim: /clock from the plant, deterministic lockstep; realtime: wall clock",
+         read_only=True, choices=TIME_MODES),
+    _f("diagnostic_period", 0.25, "period of /diagnostics messages [s] (steady clock)", 0.0, 60.0,
+       low_open=True, read_only=True),
+    # plant only
+    _f("publish_period", 0.5e-3, "realtime mode: period of /joint_states [s]", 0.0, 10.0, low_open=True,
+       read_only=True),
+    _f("command_timeout", 0.1, "watchdog: no command for this long [s] -> torque 0 (wall time)", 0.0, 3600.0,
+       low_open=True),
+    _f("sim_duration", 0.0, "sim mode: stop stepping at this simulated time [s] (0: run for ever)", 0.0, 1e9,
+       read_only=True),
+    Spec("min_subscribers", int, 1, "sim mode: wait for this many /joint_states subscribers before sample 0",
+         low=0, high=100, read_only=True),
+    _f("clock_period", 0.01, "sim mode: publish /clock when this much simulated time passed [s] (0: every sample)",
+       0.0, 60.0, read_only=True),
+    _f("resend_period", 0.05, "sim mode: re-publish the waiting state after this long without a command [s]",
+       0.0, 60.0, low_open=True, read_only=True),
+    # monitor only
+    _f("velocity_amplitude", TABLE1_VELOCITY_AMPLITUDE,
+       "describing-function velocity amplitude V [rad/s] (Table 1)", 0.0, 1e9, low_open=True),
+    _f("hysteresis", 1e-6, "envelope estimator: reversal hysteresis [rad] (above the sensor noise)", 0.0, 1e3,
+       read_only=True),
+    _f("rest_time", 0.05, "envelope estimator: standstill this long counts as rest [s]", 0.0, 1e6, low_open=True,
+       read_only=True),
+    # recording (monitor, standalone recorder); read-only: a bag is configured once
+    Spec("record", bool, False, "record record_topics into a new rosbag2 MCAP bag under bag_dir", read_only=True),
+    Spec("bag_dir", str, "bags", "parent folder of the bags; each run makes a new timestamped bag, never "
+         "overwritten", read_only=True),
+    Spec("record_topics", list, list(DEFAULT_RECORD_TOPICS), "topics to record (serialized, as received)",
+         read_only=True),
+    Spec("compression", str, "zstd", "MCAP chunk compression", read_only=True, choices=COMPRESSIONS),
+    Spec("chunk_size", int, 1024 * 1024, "uncompressed bytes per MCAP chunk [bytes]", low=1024, high=1 << 30,
+         read_only=True),
+    _f("flush_period", 1.0, "the open chunk is written at least this often [s]; at most this much is lost on "
+       "SIGKILL", 0.01, 3600.0, read_only=True),
+]
+SPECS: dict[str, Spec] = {s.name: s for s in _ALL}
+
+RECORDER = ("bag_dir", "record_topics", "compression", "chunk_size", "flush_period")
+RECORDING = ("record", *RECORDER)
+PLANT = ("inertia", "viscous_damping", "coulomb_friction", "initial_position", "initial_velocity",
+         "joint_name", "time_mode", "sample_period", "publish_period", "command_timeout", "sim_duration",
+         "min_subscribers", "clock_period", "resend_period", "diagnostic_period")
+CONTROLLER = ("joint_name", "time_mode", "sample_period", "kp", "setpoint", "max_effort", "diagnostic_period")
+MONITOR = ("joint_name", "time_mode", "inertia", "viscous_damping", "coulomb_friction", "initial_position",
+           "sample_period", "kp", "setpoint", "max_effort", "velocity_amplitude", "hysteresis", "rest_time",
+           "diagnostic_period", *RECORDING)
+
+
+def specs_for(names: Iterable[str]) -> list[Spec]:
+    """The specs of one node, in declaration order."""
+    return [SPECS[n] for n in names]
+
+
+def validate(spec: Spec, value: object) -> str | None:
+    """None if ``value`` is allowed for ``spec``, else a one-line reason naming it and the range."""
+    if spec.kind is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return f"{spec.name} = {value!r} has the wrong type: expected a floating-point number; " \
+                   f"allowed {spec.allowed()}"
+        try:
+            check_real(spec.name, value, low=spec.low, high=spec.high, low_open=spec.low_open,
+                       allow_inf=spec.allow_inf)
+        except ParameterError as exc:
+            return str(exc)
+        return None
+    if spec.kind is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            return f"{spec.name} = {value!r} has the wrong type: expected an integer; allowed {spec.allowed()}"
+        if not spec.low <= value <= spec.high:
+            return f"{spec.name} = {value} is out of range: allowed {spec.allowed()}"
+        return None
+    if spec.kind is bool:
+        return None if isinstance(value, bool) else \
+            f"{spec.name} = {value!r} has the wrong type: expected a boolean; allowed {spec.allowed()}"
+    if spec.kind is list:
+        if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) and v.strip() for v in value):
+            return f"{spec.name} = {value!r} has the wrong type: expected a list of strings; allowed {spec.allowed()}"
+        return None
+    if not isinstance(value, str):
+        return f"{spec.name} = {value!r} has the wrong type: expected a string; allowed {spec.allowed()}"
+    if spec.choices is not None and value not in spec.choices:
+        return f"{spec.name} = {value!r} is not allowed: allowed {spec.allowed()}"
+    if not value.strip():
+        return f"{spec.name} is empty: allowed {spec.allowed()}"
+    return None

@@ -1,0 +1,161 @@
+"""The runtime of every rclpy process of the package: QoS, the executor, signals and the one main loop.
+
+:func:`run` is the ``main`` of every executable (plant, controller, monitor,
+the standalone recorder, replay, the benchmark's echo), after ros2/demos'
+``demo_nodes_py``: rclpy is initialised without its own signal handlers, the
+node is built and spun, and on SIGINT/SIGTERM or an external shutdown the node
+is closed (a last status, a finalized bag), destroyed and the context shut
+down.  The signal handler only *records* the request (:class:`StopRequest`):
+no exception is ever raised inside a callback, so a signal cannot be
+swallowed by the executor, and the spin loop sees it within one
+``spin_once`` timeout (50 ms).
+
+Errors: an :class:`~sdfric_ros.core.errors.InputError` (a bad parameter, a
+malformed params file, an unusable bag) prints one line ``<prog>: error: ...``
+and exits 2; any other failure prints one line and exits 1.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import threading
+from typing import Callable, Protocol, Sequence
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+from sdfric_ros.core.errors import SdfricError, exit_status, one_line
+
+__all__ = ["RELIABLE", "RELIABLE_ALL", "StopRequest", "make_executor", "spin", "run", "Body"]
+
+#: Reliable, keep-last 1000: publishers and the lockstep's own subscriptions.
+RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+#: Reliable, keep-all: readers that must see every message even while they lag (monitor, recorder, replay).
+RELIABLE_ALL = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+
+
+class StopRequest:
+    """SIGINT/SIGTERM set a flag; the spin loop (or a process body) polls it.  Nothing is raised."""
+
+    def __init__(self) -> None:
+        self._event = threading.Event()
+        self.signals = 0
+
+    def install(self) -> None:
+        signal.signal(signal.SIGINT, self._on_signal)
+        signal.signal(signal.SIGTERM, self._on_signal)
+
+    def _on_signal(self, signum: int, frame: object) -> None:
+        self.signals += 1
+        self._event.set()
+
+    def set(self) -> None:
+        self._event.set()
+
+    def is_set(self) -> bool:
+        return self._event.is_set()
+
+    def wait(self, timeout: float) -> bool:
+        """Sleep up to ``timeout`` seconds; True as soon as a stop was requested."""
+        return self._event.wait(timeout)
+
+
+def make_executor(context=None, kind: str | None = None):
+    """The executor of every node: ``SDFRIC_EXECUTOR=events`` (default) or ``single``.
+
+    Both are driven by ``spin_once(timeout_sec)`` (the wheel's EventsExecutor.spin()
+    busy-loops and ignores signals; its MultiThreadedExecutor starves pub/sub).
+    A node may insist on one (``kind``): the wheel's EventsExecutor fails on raw
+    (serialized) subscriptions with "SystemError: null argument to internal
+    routine", so a recording monitor runs the SingleThreadedExecutor.
+    """
+    kind = kind or os.environ.get("SDFRIC_EXECUTOR", "events")
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
+
+
+def spin(executor, stop: StopRequest | None = None, until: Callable[[], bool] | None = None, *,
+         context=None, period: float = 0.05) -> None:
+    """``spin_once(period)`` until a stop is requested, ``until()`` holds or the context shuts down."""
+    while (stop is None or not stop.is_set()) and rclpy.ok(context=context):
+        executor.spin_once(timeout_sec=period)
+        if until is not None and until():
+            return
+
+
+class Body(Protocol):
+    """What a process does with its node instead of spinning it (replay publishes a bag)."""
+
+    def __call__(self, node: Node, stop: StopRequest) -> int | None: ...
+
+
+def run(prog: str, build: Callable[[Sequence[str]], Node], argv: Sequence[str] | None = None, *,
+        body: Body | None = None, prepare: Callable[[Sequence[str]], None] | None = None) -> int:
+    """The main loop of one process: build a node, spin it (or run ``body``) until stopped; the exit status.
+
+    Parameters
+    ----------
+    prog : str
+        The executable's name, the prefix of its one-line errors.
+    build : callable
+        ``build(argv) -> Node``, called after ``rclpy.init``; raises InputError for bad input.
+    argv : sequence of str, optional
+        The full command line (default ``sys.argv``).
+    body : callable, optional
+        ``body(node, stop) -> exit status`` instead of spinning the node's executor.
+    prepare : callable, optional
+        ``prepare(argv)``, called before ``rclpy.init`` (early validation: params files).
+
+    Returns
+    -------
+    int
+        0 on a clean stop, 2 on bad input, 1 on a runtime failure (body's status if it returns one).
+    """
+    stop = StopRequest()
+    stop.install()
+    args = list(sys.argv if argv is None else argv)
+    node: Node | None = None
+    executor = None
+    code = 0
+    try:  # every failure is reported in one line below; the node is closed and destroyed after it
+        if prepare is not None:
+            prepare(args)
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        node = build(args)
+        if body is not None:
+            code = int(body(node, stop) or 0)
+        else:
+            executor = make_executor(kind=getattr(node, "executor_kind", None))
+            executor.add_node(node)
+            spin(executor, stop)
+    except ExternalShutdownException:
+        pass
+    except Exception as exc:  # one line, never a traceback: InputError exit 2, anything else exit 1
+        code = _report(prog, exc)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    try:
+        if node is not None and hasattr(node, "close"):
+            node.close()  # a last status, a finalized bag
+    except Exception as exc:  # noqa: BLE001 -- reported like any failure; the shutdown still happens
+        code = code or _report(prog, exc)
+    if executor is not None:
+        executor.shutdown(timeout_sec=1.0)
+    if node is not None:
+        node.destroy_node()
+    rclpy.try_shutdown()
+    return code
+
+
+def _report(prog: str, exc: Exception) -> int:
+    """Print one line for ``exc``; its exit status."""
+    text = one_line(exc) if isinstance(exc, SdfricError) else f"{type(exc).__name__}: {one_line(exc)}"
+    print(f"{prog}: error: {text}", file=sys.stderr)
+    return exit_status(exc)
