@@ -28,10 +28,10 @@ setup(
     entry_points={
         "console_scripts": [
             "sdfric = sdfric_ros.cli.main:main",
-            "plant = sdfric_ros.ros.plant:main",
-            "controller = sdfric_ros.ros.controller:main",
-            "monitor = sdfric_ros.ros.monitor:main",
-            "replay = sdfric_ros.ros.replay:main",
+            "plant = sdfric_ros.ros.entry:plant",
+            "controller = sdfric_ros.ros.entry:controller",
+            "monitor = sdfric_ros.ros.entry:monitor",
+            "replay = sdfric_ros.ros.entry:replay",
         ],
     },
 )

@@ -17,11 +17,14 @@
     joint_name: disk_joint
     time_mode: sim            # sim (lockstep, /clock from the plant) | realtime (wall clock)
     diagnostic_period: 0.25   # [s]
+    # controller
+    autostart: true           # configure + activate at start; false: a lifecycle node waiting for transitions
     # plant
     publish_period: 5.0e-4    # realtime mode: /joint_states period [s]
     command_timeout: 0.1      # watchdog [s]: no command -> torque 0
     sim_duration: 0.0         # sim mode: stop at this simulated time [s]; 0 = run for ever
-    min_subscribers: 1        # sim mode: /joint_states readers to wait for before sample 0
+    wait_for_nodes: "controller, monitor"  # sim mode: before sample 0, wait for these nodes' readers
+    min_subscribers: 0        # sim mode: further /joint_states readers to wait for (a recorder, a collector)
     clock_period: 0.01        # sim mode: /clock every this much simulated time [s]; 0 = every sample
     resend_period: 0.05       # sim mode: re-publish the waiting state after this [s]
     # monitor

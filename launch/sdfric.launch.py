@@ -6,8 +6,9 @@
     ros2 launch sdfric_ros sdfric.launch.py plant:=false                     # a real driver speaks the topics
 
 In sim mode the plant is the /clock source; controller and monitor use_sim_time
-(the nodes also derive it from time_mode).  The plant waits for its two
-readers (controller and monitor) before it publishes sample 0.
+(the nodes also derive it from time_mode).  The plant waits for the readers the
+controller and the monitor announce (``wait_for_nodes`` of the params file, the
+monitor's recorder included) before it publishes sample 0.
 """
 
 from launch import LaunchDescription
@@ -32,7 +33,7 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument("plant", default_value="true",
                               description="start the simulated plant (false: a real driver provides the topics)"),
         Node(package="sdfric_ros", executable="plant", name="plant", output="screen",
-             parameters=[*common, {"min_subscribers": 2}], condition=IfCondition(LaunchConfiguration("plant"))),
+             parameters=common, condition=IfCondition(LaunchConfiguration("plant"))),
         Node(package="sdfric_ros", executable="controller", name="controller", output="screen",
              parameters=[*common, {"use_sim_time": use_sim_time}]),
         Node(package="sdfric_ros", executable="monitor", name="monitor", output="screen",

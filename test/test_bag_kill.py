@@ -45,7 +45,15 @@ if mode == "term":
 else:
     for k in range(FLUSHED):
         put(k)
-    time.sleep(2.0)  # ten flush periods: all of these must be on disk now
+    import yaml
+    while True:  # until metadata.yaml says all of them are on disk (flushed within a flush period or two)
+        try:
+            info = yaml.safe_load(open(f"{w.path}/metadata.yaml"))["rosbag2_bagfile_information"]
+            if info["message_count"] >= FLUSHED:
+                break
+        except (OSError, TypeError, KeyError):
+            pass
+        time.sleep(0.01)
     print("flushed", flush=True)
     k = FLUSHED
     while True:  # keep writing until killed

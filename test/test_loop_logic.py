@@ -238,11 +238,11 @@ def test_launch_file_starts_the_three_installed_executables_with_one_params_file
     from importlib.metadata import distribution
     scripts = {e.name: e.value for e in distribution("sdfric_ros").entry_points if e.group == "console_scripts"}
     assert set(nodes) <= set(scripts)  # each launched executable is an installed console script
-    assert all(scripts[exe] == f"sdfric_ros.ros.{exe}:main" for exe in nodes)
+    assert all(scripts[exe] == f"sdfric_ros.ros.entry:{exe}" for exe in nodes)
     for exe, kw in nodes.items():
         assert kw["package"] == "sdfric_ros" and kw["name"] == exe
         params_file, overrides = kw["parameters"][0], kw["parameters"][1]
         assert params_file.args == ("params_file",)  # the same file for all three
         assert overrides["time_mode"].args == ("time_mode",)
     assert nodes["plant"]["condition"].args[0].args == ("plant",)
-    assert nodes["plant"]["parameters"][2] == {"min_subscribers": 2}  # controller and monitor
+    assert len(nodes["plant"]["parameters"]) == 2  # start-up as the params file says (wait_for_nodes)

@@ -109,6 +109,17 @@ def test_replayed_bag_gives_the_monitor_the_analyze_verdict(tmp_path):
     assert mon["c"] == pytest.approx(expected["c"], rel=1e-12)
 
 
+def _flushed_states(bag_dir: Path) -> int:
+    """/joint_states messages the (only) bag's metadata.yaml lists as written; 0 before there is one."""
+    import yaml
+    files = list(bag_dir.glob("*/metadata.yaml")) if bag_dir.exists() else []
+    if not files:
+        return 0
+    info = yaml.safe_load(files[0].read_text())["rosbag2_bagfile_information"]
+    return sum(t["message_count"] for t in info["topics_with_message_count"]
+               if t["topic_metadata"]["name"] == "/joint_states")
+
+
 def test_sigkill_of_recording_monitor_keeps_flushed_data(tmp_path):
     bag_dir = tmp_path / "bags"
     with harness.allocate_domain() as domain:
@@ -118,13 +129,15 @@ def test_sigkill_of_recording_monitor_keeps_flushed_data(tmp_path):
         ctrl = harness.start("controller", harness.node_command("controller", [CONFIG / "point_A.yaml"], over),
                              env, tmp_path)
         plant = harness.start("plant", harness.node_command("plant", [CONFIG / "point_A.yaml"],
-                                                            {**over, "sim_duration": 1000.0, "min_subscribers": 2}),
+                                                            {**over, "sim_duration": 1000.0}),
                               env, tmp_path)
         try:
-            deadline = time.monotonic() + 60
-            while time.monotonic() < deadline and not (bag_dir.exists() and any(bag_dir.iterdir())):
-                time.sleep(0.1)
-            time.sleep(2.0)  # a few flush periods of a running loop
+            flushed = 0  # the states metadata.yaml says are on disk: wait for a few flushes of a running loop
+            deadline = time.monotonic() + 120
+            while flushed < 500:
+                assert time.monotonic() < deadline and mon.popen.poll() is None, mon.output()[-2000:]
+                flushed = _flushed_states(bag_dir)
+                time.sleep(0.05)
             mon.popen.send_signal(signal.SIGKILL)
             mon.popen.wait(10)
         finally:
@@ -132,7 +145,7 @@ def test_sigkill_of_recording_monitor_keeps_flushed_data(tmp_path):
                 proc.terminate()
     bag = _bag(bag_dir)
     contents = read_bag(bag)
-    assert len(contents.messages["/joint_states"]) > 100  # the flushed chunks survived the kill
+    assert len(contents.messages["/joint_states"]) >= flushed  # everything flushed survived the kill
     proc = subprocess.run([sys.executable, "-m", "sdfric_ros", "analyze", str(bag)], capture_output=True, text=True,
                           timeout=120)
     assert proc.returncode == 0, proc.stderr

@@ -253,7 +253,7 @@ def test_each_bad_message_kind_is_survived_and_counted(domain, tmp_path):
 def test_signal_stops_each_node_within_one_second(domain, tmp_path, sig):
     collector = harness.Collector(domain, states=False)
     env = harness.ros_env(domain)
-    procs = [harness.start(n, harness.node_command(n, [CONFIG / "sdfric.yaml"], {"min_subscribers": 2}), env,
+    procs = [harness.start(n, harness.node_command(n, [CONFIG / "sdfric.yaml"]), env,
                            tmp_path) for n in ("plant", "controller", "monitor")]
     try:
         assert collector.spin_until(lambda: (_status(collector, "monitor:").get("n_samples") or 0) > 100, 60, procs)
@@ -302,7 +302,8 @@ def test_lockstep_pauses_without_controller_and_continues_exactly(domain, tmp_pa
     collector = harness.Collector(domain)
     env = harness.ros_env(domain)
     files = [CONFIG / "point_A.yaml"]
-    plant = harness.start("plant", harness.node_command("plant", files, {"min_subscribers": 2, "sim_duration": 3.0}),
+    plant = harness.start("plant", harness.node_command("plant", files, {"wait_for_nodes": "controller", "min_subscribers": 1,
+                                                                "sim_duration": 3.0}),
                           env, tmp_path)
     ctrl = harness.start("controller", harness.node_command("controller", files), env, tmp_path)
     try:
@@ -330,7 +331,8 @@ def test_reset_service_puts_the_disk_back(domain, tmp_path):
     collector = harness.Collector(domain)
     env = harness.ros_env(domain)
     files = [CONFIG / "point_A.yaml"]
-    over = {"min_subscribers": 2, "sim_duration": 10.0}  # 5001 samples: the reset comes long before the end
+    # the controller's reader and the collector's; 5001 samples: the reset comes long before the end
+    over = {"wait_for_nodes": "controller", "min_subscribers": 1, "sim_duration": 10.0}
     procs = [harness.start(n, harness.node_command(n, files, over), env, tmp_path) for n in ("plant", "controller")]
     try:
         client = collector.node.create_client(Trigger, "/plant/reset")

@@ -147,6 +147,14 @@ def test_replay_bad_input_is_one_line(tmp_path, domain):
         assert words in r.stderr
 
 
+def _metadata_count(bag: Path) -> int:
+    import yaml
+    try:
+        return yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]["message_count"]
+    except (OSError, TypeError, KeyError):
+        return 0
+
+
 def test_sigkilled_recorder_keeps_everything_older_than_flush_period(tmp_path, domain):
     env = ros_env(domain)
     n = 1500
@@ -158,8 +166,11 @@ def test_sigkilled_recorder_keeps_everything_older_than_flush_period(tmp_path, d
         pub = subprocess.run([sys.executable, "-c", PUBLISHER, str(n), "0.002"], env=env, capture_output=True,
                              text=True, timeout=180)
         assert pub.returncode == 0, pub.stderr
-        # every message was acknowledged by the recorder's reader; ten flush periods later all are on disk
-        time.sleep(1.0)
+        # every message was acknowledged by the recorder's reader: wait until metadata.yaml has them all
+        deadline = time.monotonic() + 60
+        while _metadata_count(path) < n:
+            assert time.monotonic() < deadline and rec.poll() is None
+            time.sleep(0.02)
     finally:
         rec.kill()
         rec.communicate(timeout=60)

@@ -27,7 +27,7 @@ from sdfric_ros.core.errors import ConfigError
 from sdfric_ros.core.parameters import ControlParameters, DiskParameters, InitialState, check_real
 
 __all__ = ["SELF_CONSISTENT", "Point", "Config", "package_config_dir", "default_config_path", "read_yaml",
-           "ros_parameters", "load_config"]
+           "ros_parameters", "read_ros_params_file", "load_config"]
 
 #: ``velocity_amplitude: self_consistent``: V = x0 omega_d of the describing-function model itself.
 SELF_CONSISTENT = "self_consistent"
@@ -171,6 +171,85 @@ def ros_parameters(data: dict) -> dict | None:
     for _, v in sections:
         merged.update(_mapping(v["ros__parameters"], "ros__parameters"))
     return merged
+
+
+_SCALARS = (bool, int, float, str)
+
+
+def _check_parameter_value(value: object, where: str) -> None:
+    """A value rcl's params-file parser takes: a scalar, or a list of scalars of one type."""
+    if isinstance(value, _SCALARS):
+        return
+    if isinstance(value, list):
+        kinds = {type(v) for v in value}
+        if not all(isinstance(v, _SCALARS) for v in value) or len(kinds) > 1:
+            raise ConfigError(f"{where} = {value!r}: a list must hold values of one type (all strings, all "
+                              "doubles, all integers or all booleans)")
+        return
+    if value is None:
+        raise ConfigError(f"{where} has no value")
+    raise ConfigError(f"{where} = {value!r} is not a parameter value (a number, a string, a boolean or a list)")
+
+
+def _parameters_section(section: object, where: str, out: dict) -> None:
+    if not isinstance(section, dict):
+        raise ConfigError(f"{where} must be a mapping of parameter names to values")
+    for key, value in section.items():
+        name = f"{where}.{key}"
+        if isinstance(value, dict):  # a namespaced parameter: a.b
+            _parameters_section(value, name, out)
+        else:
+            _check_parameter_value(value, name)
+            out[name.split(".ros__parameters.", 1)[1]] = value
+
+
+def read_ros_params_file(path: str | Path) -> dict[str, dict]:
+    """A ROS 2 params file, checked the way rcl's parser will read it, before rcl does.
+
+    Parameters
+    ----------
+    path : path-like
+
+    Returns
+    -------
+    dict
+        Node name (or wildcard, ``/**``) -> its parameters (namespaced ones as ``a.b``).
+
+    Raises
+    ------
+    ConfigError
+        One line naming the file and what is wrong: not YAML, not a mapping, a node section
+        without ``ros__parameters``, a value rcl cannot take.
+    """
+    data = read_yaml(path)
+    source = str(path)
+    if not isinstance(data, dict) or not data:
+        raise ConfigError(f"params file {source!r} must map node names to sections, e.g. "
+                          "'/**: {ros__parameters: {kp: 0.5}}'")
+    out: dict[str, dict] = {}
+
+    def node_section(name: str, section: object) -> None:
+        if not isinstance(section, dict):
+            raise ConfigError(f"params file {source!r}: {name} must be a mapping holding ros__parameters")
+        if "ros__parameters" in section:
+            params: dict = {}
+            _parameters_section(section["ros__parameters"], f"{name}.ros__parameters", params)
+            out.setdefault(name, {}).update(params)
+            return
+        nested = {k: v for k, v in section.items() if isinstance(v, dict)}
+        if not nested or len(nested) != len(section):
+            raise ConfigError(f"params file {source!r}: {name} has no ros__parameters section (write "
+                              f"'{name}: {{ros__parameters: {{...}}}}')")
+        for child, value in nested.items():  # a namespace: /ns: {node: {ros__parameters: ...}}
+            node_section(f"{name.rstrip('/')}/{child}", value)
+
+    for name, section in data.items():
+        try:
+            node_section(str(name), section)
+        except ConfigError as exc:
+            text = str(exc)
+            raise ConfigError(text if text.startswith("params file") else f"params file {source!r}: {text}") from None
+    return out
 
 
 def load_config(path: str | Path | None = None) -> Config:

@@ -1,8 +1,8 @@
 """Start the nodes as separate processes on an isolated ROS domain and collect what they publish.
 
 Used by the integration tests, ``sdfric loop`` (``make demo``) and ``sdfric
-bench ros``.  Each node runs as ``python -m sdfric_ros.ros.<exe> --ros-args
-...`` with ``ROS_DOMAIN_ID`` from :func:`allocate_domain` (10..39, locked with
+bench ros``.  Each node runs as ``python -m sdfric_ros.ros.entry <exe> --ros-args
+...`` (what the installed executables run) with ``ROS_DOMAIN_ID`` from :func:`allocate_domain` (10..39, locked with
 a file so concurrent runs of this module never share one) and
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``.  A :class:`Collector` node in this
 process records /joint_states, /effort_controller/commands and /diagnostics.
@@ -77,13 +77,13 @@ def ros_env(domain_id: int, base: dict | None = None) -> dict:
 
 def node_command(exe: str, params_files: Iterable[str | Path] = (), overrides: dict | None = None,
                  executable: str | None = None) -> list[str]:
-    """The argv that runs one node (``python -m sdfric_ros.ros.<exe>``, or an installed ``executable``)."""
-    argv = [executable] if executable else [sys.executable, "-m", f"sdfric_ros.ros.{exe}"]
+    """The argv that runs one node (``python -m sdfric_ros.ros.entry <exe>``, or an installed ``executable``)."""
+    argv = [executable] if executable else [sys.executable, "-m", "sdfric_ros.ros.entry", exe]
     argv.append("--ros-args")
     for f in params_files:
         argv += ["--params-file", str(f)]
     for k, v in (overrides or {}).items():
-        argv += ["-p", f"{k}:={to_text(v)}"]
+        argv += ["-p", f"{k}:={to_text(v) or repr('')}"]  # an empty string is '' for rcl
     return argv
 
 
@@ -117,6 +117,7 @@ class Proc:
 
 def start(name: str, argv: list[str], env: dict, log_dir: Path) -> Proc:
     """Start one process; stdout and stderr go to ``<log_dir>/<name>.log``."""
+    Path(log_dir).mkdir(parents=True, exist_ok=True)
     log = Path(log_dir) / f"{name}.log"
     fh = open(log, "wb")
     popen = subprocess.Popen(argv, env=env, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
@@ -232,8 +233,8 @@ def run_loop(params_files: Sequence[str | Path], duration: float, *, overrides: 
              domain_id: int | None = None, collect_states: bool = True) -> LoopRun:
     """Plant, controller and monitor in sim mode for ``duration`` simulated seconds; collect everything.
 
-    The plant waits for three /joint_states readers (controller, monitor and the
-    collector) before sample 0, so every sample from 0 on is seen.  With
+    The plant waits for the readers of controller and monitor (``wait_for_nodes``) and the
+    collector's before sample 0, so every sample from 0 on is seen.  With
     ``collect_states=False`` (the benchmark) the collector only listens to
     /diagnostics and is not a reader of the loop's topics.  Returns once
     the plant has finished and the monitor has reported on every sample.
@@ -246,22 +247,16 @@ def run_loop(params_files: Sequence[str | Path], duration: float, *, overrides: 
     try:
         env = ros_env(domain.id)
         common = {"time_mode": "sim", **(overrides or {})}
-        # a recording monitor reads /joint_states twice (its estimator and its recorder's raw subscription):
-        # the plant must wait for that reader too, or the collector may not be matched yet at sample 0
-        recorder_reads = int(bool(common.get("record")) and
-                             "/joint_states" in common.get("record_topics", ["/joint_states"]))
-        readers = 2 + recorder_reads
-        plant_over = {**common, "sim_duration": float(duration),
-                      "min_subscribers": readers + (1 if collect_states else 0)}
+        plant_over = {**common, "sim_duration": float(duration), "wait_for_nodes": "controller, monitor",
+                      "min_subscribers": 1 if collect_states else 0}
         collector = Collector(domain.id, joint=str(common.get("joint_name", "disk_joint")), states=collect_states)
         exes = executables or {}
         for name, over in (("controller", common), ("monitor", common)):
             procs.append(start(name, node_command(name, params_files, over, exes.get(name)), env, log_dir))
         # the plant last, once the collector sees the controller's command publisher (so it records
-        # every command from the first one) and both readers of /joint_states
+        # every command from the first one)
         node = collector.node
-        collector.spin_until(lambda: node.count_publishers("/effort_controller/commands") >= 1 and
-                             node.count_subscribers("/joint_states") >= readers, timeout, procs)
+        collector.spin_until(lambda: node.count_publishers("/effort_controller/commands") >= 1, timeout, procs)
         procs.insert(0, start("plant", node_command("plant", params_files, plant_over, exes.get("plant")), env,
                               log_dir))
         expected: list[int] = []
@@ -278,8 +273,10 @@ def run_loop(params_files: Sequence[str | Path], duration: float, *, overrides: 
         ok = collector.spin_until(done, timeout, procs)
         arrivals = collector.samples.arrivals
         wall = arrivals[-1] - arrivals[0] if len(arrivals) > 1 else 0.0
-        stop = {p.name: p.terminate() for p in procs}
-        collector.spin_until(lambda: False, 0.1)
+        # the monitor first (a recording one finalizes its bag), then the controller (whose shutdown
+        # commands zero torque: a finished plant ignores it), the plant last
+        stop = {p.name: p.terminate() for p in sorted(procs, key=lambda p: ("monitor", "controller").index(p.name)
+                                                      if p.name in ("monitor", "controller") else 2)}
         return LoopRun(collector.samples, collector.commands, dict(collector.status),
                        {p.name: p.output() for p in procs}, {p.name: p.popen.returncode for p in procs}, stop,
                        wall, ok)

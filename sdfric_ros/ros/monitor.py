@@ -35,7 +35,7 @@ from std_msgs.msg import Float64MultiArray
 from sdfric_ros.core.diagnostics import LOOP_PARAMETERS, TEXT_PARAMETERS
 from sdfric_ros.core.parameters import ControlParameters, DiskParameters
 from sdfric_ros.ros.logic import DropCounter, MonitorLogic
-from sdfric_ros.ros.node import ERROR, OK, WARN, ParameterizedNode, check_params_files, diagnostic_array, status
+from sdfric_ros.ros.node import ERROR, OK, WARN, ParameterizedNode, diagnostic_array, startup_checks, status
 from sdfric_ros.ros.params import MONITOR
 from sdfric_ros.ros.recorder import BagRecorder
 from sdfric_ros.ros.runtime import RELIABLE, RELIABLE_ALL, run
@@ -60,6 +60,7 @@ class MonitorNode(ParameterizedNode):
         self.create_subscription(JointState, "/joint_states", self._on_state, RELIABLE_ALL)
         self.create_subscription(Float64MultiArray, "/effort_controller/commands", self._on_command, RELIABLE_ALL)
         self.recorder = BagRecorder.from_parameters(self)  # None unless record:=true
+        self.joint_state_readers = 1 + int(self.recorder is not None and self.recorder.subscribed("/joint_states"))
         # raw subscriptions fail under this rclpy wheel's EventsExecutor (see make_executor)
         self.executor_kind = "single" if self.recorder is not None else None
         self.create_timer(self.p("diagnostic_period"), self._publish_diagnostics, clock=self.steady)
@@ -111,7 +112,7 @@ class MonitorNode(ParameterizedNode):
                 message += f"; recording failed: {rec['bag_error']}"
         # the parameters the theory used, so a recorded bag carries them (sdfric analyze reads these)
         params = [*((name, self.p(name)) for name in TEXT_PARAMETERS), *((name, self.p(name)) for name in LOOP_PARAMETERS)]
-        items = [("joint", self.joint), *params, *values.items(), *self.drops.items(),
+        items = [*self.identity(), ("joint", self.joint), *params, *values.items(), *self.drops.items(),
                  *self.command_drops.items("dropped_command"),
                  *(self.recorder.status().items() if self.recorder is not None else ())]
         msg = diagnostic_array(self, [status(f"monitor: {self.joint}", self.joint, level, message, items)])
@@ -126,7 +127,7 @@ class MonitorNode(ParameterizedNode):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run("monitor", lambda argv: MonitorNode(), args, prepare=check_params_files)
+    return run("monitor", lambda argv: MonitorNode(), args, prepare=startup_checks("monitor", MONITOR))
 
 
 if __name__ == "__main__":

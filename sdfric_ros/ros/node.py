@@ -9,7 +9,8 @@ reason, and offers the one drop-count-and-warn path for incoming messages.
 
 from __future__ import annotations
 
-from typing import Iterable, Sequence
+import os
+from typing import Callable, Iterable, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType,
@@ -18,14 +19,14 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from sdfric_ros.core.config import read_yaml
+from sdfric_ros.core.config import read_ros_params_file
 from sdfric_ros.core.diagnostics import to_text
-from sdfric_ros.core.errors import InputError
+from sdfric_ros.core.errors import InputError, UsageError
 from sdfric_ros.ros.logic import DropCounter, Dropped, check_command, pick_joint
 from sdfric_ros.ros.params import Spec, specs_for, validate
 
 __all__ = ["OK", "WARN", "ERROR", "StartupError", "descriptor", "ParameterizedNode", "status", "diagnostic_array",
-           "check_params_files"]
+           "split_arguments", "help_text", "startup_checks", "check_params_files"]
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 
@@ -54,6 +55,10 @@ def descriptor(spec: Spec) -> ParameterDescriptor:
 class ParameterizedNode(Node):
     """A Node whose parameters come from the spec table, validated at start and on every change."""
 
+    #: /joint_states subscriptions this node made (announced in its diagnostics: the plant's start-up waits
+    #: for them, see :mod:`sdfric_ros.ros.plant`)
+    joint_state_readers = 0
+
     def __init__(self, name: str, parameter_names: Sequence[str], **node_options) -> None:
         super().__init__(name, **node_options)
         self._specs = {s.name: s for s in specs_for(parameter_names)}
@@ -77,6 +82,11 @@ class ParameterizedNode(Node):
 
     def close(self) -> None:
         """Called once before the node is destroyed (override to publish a last status)."""
+
+    def identity(self) -> list[tuple[str, object]]:
+        """The first values of every status: who publishes it (node, pid) and its /joint_states readers."""
+        return [("node", self.get_fully_qualified_name()), ("pid", os.getpid()),
+                ("joint_state_readers", self.joint_state_readers)]
 
     def p(self, name: str):
         """The current value of a declared parameter."""
@@ -131,11 +141,72 @@ def diagnostic_array(node: Node, statuses: list[DiagnosticStatus]) -> Diagnostic
     return msg
 
 
+#: ROS arguments that only work after ``--ros-args``.
+_ROS_FLAGS = ("--params-file", "-p", "--param", "-r", "--remap", "--log-level", "-e", "--enclave",
+              "--disable-rosout-logs", "--disable-stdout-logs", "--enable-rosout-logs", "--disable-external-lib-logs")
+
+
+def split_arguments(argv: Sequence[str]) -> tuple[list[str], list[str]]:
+    """``(user arguments, ROS arguments)`` of a command line (ROS ones: inside ``--ros-args ... [--]``)."""
+    user, ros = [], []
+    inside = False
+    for token in argv[1:]:
+        if token == "--ros-args":
+            inside = True
+        elif token == "--" and inside:
+            inside = False
+        elif inside:
+            ros.append(token)
+        else:
+            user.append(token)
+    return user, ros
+
+
+def help_text(prog: str, parameter_names: Sequence[str]) -> str:
+    """``<node> --help``: usage and every parameter with its type, default, allowed values and description."""
+    lines = [f"usage: {prog} [--help] [--ros-args [--params-file FILE] [-p NAME:=VALUE] [-r FROM:=TO] ...]", "",
+             "A node of sdfric_ros (ROS 2 Jazzy). Parameters (set them after --ros-args):", ""]
+    for spec in specs_for(parameter_names):
+        kind = {float: "double", int: "integer", str: "string", bool: "bool", list: "string array"}[spec.kind]
+        flags = ", read-only" if spec.read_only else ""
+        lines.append(f"  {spec.name} ({kind}, default {to_text(spec.default)!s}{flags})")
+        lines.append(f"      {spec.description}; allowed {spec.allowed()}")
+    lines += ["", f"example: {prog} --ros-args --params-file config/point_D.yaml -p kp:=0.3"]
+    return "\n".join(lines)
+
+
+def startup_checks(prog: str, parameter_names: Sequence[str]) -> Callable[[Sequence[str]], int | None]:
+    """The checks of a node's command line before ROS starts: ``--help``, misplaced ROS arguments, params files.
+
+    The returned callable is :func:`sdfric_ros.ros.runtime.run`'s ``prepare``: it prints the help and
+    returns 0 for ``--help``, raises :class:`UsageError` for an argument outside ``--ros-args``
+    (naming the right form) and :class:`ConfigError` for a params file rcl could not read.
+    """
+    def check(argv: Sequence[str]) -> int | None:
+        user, ros = split_arguments(argv)
+        if any(token in ("-h", "--help") for token in user):
+            print(help_text(prog, parameter_names))
+            return 0
+        for token in user:
+            if token in _ROS_FLAGS or ":=" in token:
+                raise UsageError(f"{token!r} is a ROS argument and must follow --ros-args: "
+                                 f"{prog} --ros-args {' '.join(user)}")
+        if user:
+            raise UsageError(f"unexpected argument {user[0]!r}: {prog} takes --help, or ROS arguments after "
+                             f"--ros-args (see {prog} --help)")
+        for flag, value in zip(ros, ros[1:]):
+            if flag == "--params-file":
+                read_ros_params_file(value)
+            elif flag in ("-p", "--param") and (":=" not in value or not value.split(":=", 1)[1]):
+                raise UsageError(f"-p {value!r} has no value: write -p NAME:=VALUE (an empty string: "
+                                 f"-p {value.split(':=', 1)[0]}:=\"''\")")
+        return None
+    return check
+
+
 def check_params_files(argv: Sequence[str]) -> None:
-    """A missing or malformed ``--params-file`` is a one-line StartupError (before rcl logs its own)."""
-    for flag, value in zip(argv, argv[1:]):
+    """Every ``--params-file`` of a command line, checked the way rcl will read it (one-line ConfigError)."""
+    _, ros = split_arguments(argv)
+    for flag, value in zip(ros, ros[1:]):
         if flag == "--params-file":
-            try:
-                read_yaml(value)
-            except InputError as exc:
-                raise StartupError(str(exc)) from None
+            read_ros_params_file(value)

@@ -3,9 +3,10 @@
 One table describes every node parameter, recording ones included: type,
 default, description, allowed range and whether it is read-only.  The rclpy
 wrappers turn a :class:`Spec` into a ``ParameterDescriptor``
-(``FloatingPointRange`` / ``IntegerRange``) and use :func:`validate` both at
-start-up and in the on-set-parameters callback, so the one-line messages at
-start and the rejection reasons at run time are the same text.  Names and point
+(``FloatingPointRange`` / ``IntegerRange``, so tools show the ranges) and use
+:func:`validate` at start-up (the one-line error) and in the on-set-parameters
+callback (the reason of a refused change; rclpy's own range check answers first
+for a number out of its range, naming the parameter, the range and the value).  Names and point
 A defaults agree with ``config/sdfric.yaml`` and with
 :mod:`sdfric_ros.core.config` (which reads the same YAML for the CLI).
 
@@ -30,7 +31,7 @@ from sdfric_ros.core.errors import ParameterError
 from sdfric_ros.core.parameters import check_real, describe_range
 
 __all__ = ["TIME_MODES", "Spec", "SPECS", "PLANT", "CONTROLLER", "MONITOR", "RECORDING", "RECORDER",
-           "DEFAULT_RECORD_TOPICS", "specs_for", "validate"]
+           "DEFAULT_RECORD_TOPICS", "specs_for", "validate", "node_names"]
 
 TIME_MODES = ("sim", "realtime")
 #: The topics a recording monitor records by default.
@@ -51,6 +52,7 @@ class Spec:
     allow_inf: bool = False
     read_only: bool = False
     choices: tuple[str, ...] | None = None
+    empty_ok: bool = False  #: a string that may be empty
 
     def allowed(self) -> str:
         """Human-readable allowed values (used in every error message)."""
@@ -59,7 +61,9 @@ class Spec:
         if self.kind is list:
             return "a list of topic names"
         if self.kind is str:
-            return ", ".join(self.choices) if self.choices else "a non-empty string"
+            if self.choices:
+                return ", ".join(self.choices)
+            return "a comma-separated list of node names (may be empty)" if self.empty_ok else "a non-empty string"
         if self.kind is int:
             return f"integer {self.low:g} <= {self.name} <= {self.high:g}"
         return describe_range(self.name, low=self.low, high=self.high, low_open=self.low_open,
@@ -91,6 +95,9 @@ _ALL = [
          read_only=True, choices=TIME_MODES),
     _f("diagnostic_period", 0.25, "period of /diagnostics messages [s] (steady clock)", 0.0, 60.0,
        low_open=True, read_only=True),
+    # controller only
+    Spec("autostart", bool, True, "configure and activate at start (false: a managed lifecycle node that waits, "
+         "unconfigured, for its transitions)", read_only=True),
     # plant only
     _f("publish_period", 0.5e-3, "realtime mode: period of /joint_states [s]", 0.0, 10.0, low_open=True,
        read_only=True),
@@ -98,8 +105,11 @@ _ALL = [
        low_open=True),
     _f("sim_duration", 0.0, "sim mode: stop stepping at this simulated time [s] (0: run for ever)", 0.0, 1e9,
        read_only=True),
-    Spec("min_subscribers", int, 1, "sim mode: wait for this many /joint_states subscribers before sample 0",
-         low=0, high=100, read_only=True),
+    Spec("wait_for_nodes", str, "controller, monitor", "sim mode: before sample 0, wait until these nodes "
+         "(comma-separated names) have announced their /joint_states readers and all of them are matched",
+         read_only=True, empty_ok=True),
+    Spec("min_subscribers", int, 0, "sim mode: /joint_states readers to wait for before sample 0 besides those of "
+         "wait_for_nodes (a recorder, a test's collector)", low=0, high=100, read_only=True),
     _f("clock_period", 0.01, "sim mode: publish /clock when this much simulated time passed [s] (0: every sample)",
        0.0, 60.0, read_only=True),
     _f("resend_period", 0.05, "sim mode: re-publish the waiting state after this long without a command [s]",
@@ -129,8 +139,9 @@ RECORDER = ("bag_dir", "record_topics", "compression", "chunk_size", "flush_peri
 RECORDING = ("record", *RECORDER)
 PLANT = ("inertia", "viscous_damping", "coulomb_friction", "initial_position", "initial_velocity",
          "joint_name", "time_mode", "sample_period", "publish_period", "command_timeout", "sim_duration",
-         "min_subscribers", "clock_period", "resend_period", "diagnostic_period")
-CONTROLLER = ("joint_name", "time_mode", "sample_period", "kp", "setpoint", "max_effort", "diagnostic_period")
+         "wait_for_nodes", "min_subscribers", "clock_period", "resend_period", "diagnostic_period")
+CONTROLLER = ("joint_name", "time_mode", "sample_period", "kp", "setpoint", "max_effort", "diagnostic_period",
+              "autostart")
 MONITOR = ("joint_name", "time_mode", "inertia", "viscous_damping", "coulomb_friction", "initial_position",
            "sample_period", "kp", "setpoint", "max_effort", "velocity_amplitude", "hysteresis", "rest_time",
            "diagnostic_period", *RECORDING)
@@ -170,6 +181,15 @@ def validate(spec: Spec, value: object) -> str | None:
         return f"{spec.name} = {value!r} has the wrong type: expected a string; allowed {spec.allowed()}"
     if spec.choices is not None and value not in spec.choices:
         return f"{spec.name} = {value!r} is not allowed: allowed {spec.allowed()}"
-    if not value.strip():
+    if not value.strip() and not spec.empty_ok:
         return f"{spec.name} is empty: allowed {spec.allowed()}"
     return None
+
+
+def node_names(text: str) -> list[str]:
+    """The fully qualified node names of a comma-separated list (``wait_for_nodes``).
+
+    >>> node_names("controller, /ns/monitor,"), node_names("")
+    (['/controller', '/ns/monitor'], [])
+    """
+    return ["/" + n.strip().lstrip("/") for n in text.split(",") if n.strip()]

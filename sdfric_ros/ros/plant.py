@@ -14,9 +14,14 @@ rate and nothing computes from it: the controller ticks on the stamps), then
 wait for the next command; its arrival integrates [t_j, t_{j+1}) exactly with
 that torque and publishes sample j + 1 at once.  Nothing is timed, so the loop
 runs as fast as the middleware allows and reproduces ``simulate()`` sample for
-sample on any load.  Sample 0 is published only once ``min_subscribers``
-readers of /joint_states and one writer of commands have been matched for 0.2 s
-(a reader matched on our side may not have matched us yet), and a waiting
+sample on any load.  Start-up cannot lose the beginning, whatever the start
+order: every node announces in its /diagnostics status how many /joint_states
+readers it made (``joint_state_readers``: the controller 1, the monitor 1, or 2
+when its recorder records the states too); sample 0 is published only once
+every node of ``wait_for_nodes`` has announced, the graph shows all those
+readers, they and ``min_subscribers`` further readers are matched, a command
+publisher is matched, and all of that has held for 0.2 s (a reader matched on
+our side may not have matched us yet).  A waiting
 state is re-published unchanged every ``resend_period`` (wall time) until its
 command comes, so a discovery race can neither lose a sample nor deadlock the
 loop (the controller never answers a stamp twice).  The watchdog: with no
@@ -50,8 +55,8 @@ from std_srvs.srv import Trigger
 
 from sdfric_ros.core.parameters import DiskParameters, InitialState
 from sdfric_ros.ros.logic import DropCounter, PlantModel, stamp_ns
-from sdfric_ros.ros.node import ERROR, OK, WARN, ParameterizedNode, check_params_files, diagnostic_array, status
-from sdfric_ros.ros.params import PLANT
+from sdfric_ros.ros.node import ERROR, OK, WARN, ParameterizedNode, diagnostic_array, startup_checks, status
+from sdfric_ros.ros.params import PLANT, node_names
 from sdfric_ros.ros.runtime import RELIABLE, run
 
 __all__ = ["PlantNode", "Lockstep", "Realtime", "main"]
@@ -141,7 +146,7 @@ class PlantNode(ParameterizedNode):
         if self.drops.total:
             level = max(level, WARN)
             message += f"; {self.drops.total} bad commands dropped"
-        values = [("time_mode", self.mode.name), ("t", m.t), ("sample", m.j), ("position", m.x),
+        values = [*self.identity(), ("time_mode", self.mode.name), ("t", m.t), ("sample", m.j), ("position", m.x),
                   ("velocity", m.v), ("torque", 0.0 if self.timed_out else m.u),
                   ("watchdog", "timeout" if self.timed_out else "ok"), ("commands", self.n_commands),
                   *self.mode.counters(), ("resets", self.resets), ("reversals", m.n_reversals),
@@ -173,6 +178,11 @@ class Lockstep:
         self.clock_period = node.p("clock_period")
         self._next_clock = 0.0
         self.resend_period = node.p("resend_period")
+        self.wait_for = node_names(node.p("wait_for_nodes"))
+        self.announced: dict[str, int] = {}
+        self.waiting_reason: str | None = "start-up"
+        self._announcements = node.create_subscription(DiagnosticArray, "/diagnostics", self._on_announcement,
+                                                       RELIABLE)
         node.create_timer(min(self.resend_period, 0.01), self._watch, clock=node.steady)
 
     def before_disk_change(self) -> None:
@@ -204,17 +214,47 @@ class Lockstep:
             self.resends += 1
             self._publish(force_clock=True)
 
+    def _on_announcement(self, msg: DiagnosticArray) -> None:
+        """Record every node's announced /joint_states readers (while waiting for sample 0)."""
+        for st in msg.status:
+            values = {kv.key: kv.value for kv in st.values}
+            name, readers = values.get("node"), values.get("joint_state_readers")
+            if name and readers and readers.isdigit():
+                self.announced[name] = int(readers)
+
+    def waiting_for(self) -> str | None:
+        """What sample 0 still waits for (None: ready)."""
+        node = self.node
+        if node.sub_cmd.get_publisher_count() < 1:
+            return "a command publisher"
+        endpoints: dict[str, int] = {}
+        for info in node.get_subscriptions_info_by_topic("/joint_states"):
+            key = "/" + "/".join(p for p in (info.node_namespace.strip("/"), info.node_name) if p)
+            endpoints[key] = endpoints.get(key, 0) + 1
+        needed = 0
+        for name in self.wait_for:
+            announced = self.announced.get(name)
+            if announced is None:
+                return f"{name} (no status from it yet)"
+            if endpoints.get(name, 0) < announced:
+                return f"the {announced} /joint_states readers of {name}"
+            needed += announced
+        needed += node.p("min_subscribers")
+        if node.pub_state.get_subscription_count() < needed:
+            return f"{needed} matched /joint_states readers"
+        return None
+
     def _try_start(self, now) -> None:
         node = self.node
-        matched = node.pub_state.get_subscription_count() >= node.p("min_subscribers") and \
-            node.sub_cmd.get_publisher_count() >= 1
-        if not matched:
+        self.waiting_reason = self.waiting_for()
+        if self.waiting_reason is not None:
             self._matched_since = None
         elif self._matched_since is None:
             self._matched_since = now
         elif (now - self._matched_since).nanoseconds >= 200_000_000:
-            # matched for 0.2 s: the readers have matched us too (discovery is two-sided)
+            # ready for 0.2 s: the readers have matched us too (discovery is two-sided)
             self.started = self.waiting = True
+            node.destroy_subscription(self._announcements)
             node.command_arrived()
             self._t_start = now
             self._publish()
@@ -242,7 +282,7 @@ class Lockstep:
 
     def status(self) -> tuple[bytes, str]:
         if not self.started:
-            return WARN, "waiting for subscribers and a command publisher"
+            return WARN, f"waiting for {self.waiting_reason} before sample 0"
         if self.finished:
             return OK, "sim_duration reached"
         return OK, "running"
@@ -315,7 +355,7 @@ class Realtime:
 
 
 def main(args: list[str] | None = None) -> int:
-    return run("plant", lambda argv: PlantNode(), args, prepare=check_params_files)
+    return run("plant", lambda argv: PlantNode(), args, prepare=startup_checks("plant", PLANT))
 
 
 if __name__ == "__main__":

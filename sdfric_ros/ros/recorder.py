@@ -32,7 +32,7 @@ from sdfric_ros.bags.metadata import RELIABLE as RELIABLE_OFFER
 from sdfric_ros.bags.metadata import QosProfile
 from sdfric_ros.bags.writer import BagWriter
 from sdfric_ros.core.errors import BagError, BagWriteError, SdfricError
-from sdfric_ros.ros.node import ParameterizedNode, check_params_files
+from sdfric_ros.ros.node import ParameterizedNode, startup_checks
 from sdfric_ros.ros.params import DEFAULT_RECORD_TOPICS, RECORDER
 from sdfric_ros.ros.runtime import RELIABLE_ALL, run
 
@@ -178,6 +178,10 @@ class BagRecorder:
         if self.on_error is not None:
             self.on_error(exc)
 
+    def subscribed(self, topic: str) -> bool:
+        """Whether ``topic`` is recorded (its subscription exists)."""
+        return topic in self._subs
+
     @property
     def bag_path(self) -> str | None:
         return str(self.writer.path) if self.writer is not None else None
@@ -227,7 +231,7 @@ class RecorderNode(ParameterizedNode):
 
 def main(argv: Sequence[str] | None = None) -> int:
     """The standalone recorder; SIGINT/SIGTERM finalize the bag.  2: bag_dir unusable; 1: writing failed."""
-    return run("bag_recorder", lambda args: RecorderNode(), argv, prepare=check_params_files)
+    return run("bag_recorder", lambda args: RecorderNode(), argv, prepare=startup_checks("bag_recorder", RECORDER))
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -5,7 +5,7 @@ the standalone recorder, replay, the benchmark's echo), after ros2/demos'
 ``demo_nodes_py``: rclpy is initialised without its own signal handlers, the
 node is built and spun, and on SIGINT/SIGTERM or an external shutdown the node
 is closed (a last status, a finalized bag), destroyed and the context shut
-down.  The signal handler only *records* the request (:class:`StopRequest`):
+down.  The signal handler only *records* the request (:mod:`sdfric_ros.ros.signals`):
 no exception is ever raised inside a callback, so a signal cannot be
 swallowed by the executor, and the spin loop sees it within one
 ``spin_once`` timeout (50 ms).
@@ -18,9 +18,7 @@ and exits 2; any other failure prints one line and exits 1.
 from __future__ import annotations
 
 import os
-import signal
 import sys
-import threading
 from typing import Callable, Protocol, Sequence
 
 import rclpy
@@ -30,6 +28,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
 from sdfric_ros.core.errors import SdfricError, exit_status, one_line
+from sdfric_ros.ros.signals import STOP, StopRequest
 
 __all__ = ["RELIABLE", "RELIABLE_ALL", "StopRequest", "make_executor", "spin", "run", "Body"]
 
@@ -37,32 +36,6 @@ __all__ = ["RELIABLE", "RELIABLE_ALL", "StopRequest", "make_executor", "spin", "
 RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 #: Reliable, keep-all: readers that must see every message even while they lag (monitor, recorder, replay).
 RELIABLE_ALL = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-
-
-class StopRequest:
-    """SIGINT/SIGTERM set a flag; the spin loop (or a process body) polls it.  Nothing is raised."""
-
-    def __init__(self) -> None:
-        self._event = threading.Event()
-        self.signals = 0
-
-    def install(self) -> None:
-        signal.signal(signal.SIGINT, self._on_signal)
-        signal.signal(signal.SIGTERM, self._on_signal)
-
-    def _on_signal(self, signum: int, frame: object) -> None:
-        self.signals += 1
-        self._event.set()
-
-    def set(self) -> None:
-        self._event.set()
-
-    def is_set(self) -> bool:
-        return self._event.is_set()
-
-    def wait(self, timeout: float) -> bool:
-        """Sleep up to ``timeout`` seconds; True as soon as a stop was requested."""
-        return self._event.wait(timeout)
 
 
 def make_executor(context=None, kind: str | None = None):
@@ -97,7 +70,7 @@ class Body(Protocol):
 
 
 def run(prog: str, build: Callable[[Sequence[str]], Node], argv: Sequence[str] | None = None, *,
-        body: Body | None = None, prepare: Callable[[Sequence[str]], None] | None = None) -> int:
+        body: Body | None = None, prepare: Callable[[Sequence[str]], int | None] | None = None) -> int:
     """The main loop of one process: build a node, spin it (or run ``body``) until stopped; the exit status.
 
     Parameters
@@ -111,22 +84,25 @@ def run(prog: str, build: Callable[[Sequence[str]], Node], argv: Sequence[str] |
     body : callable, optional
         ``body(node, stop) -> exit status`` instead of spinning the node's executor.
     prepare : callable, optional
-        ``prepare(argv)``, called before ``rclpy.init`` (early validation: params files).
+        ``prepare(argv)``, called before ``rclpy.init`` (``--help``, early validation: params files); an
+        exit status it returns ends the process there (``--help``: 0).
 
     Returns
     -------
     int
         0 on a clean stop, 2 on bad input, 1 on a runtime failure (body's status if it returns one).
     """
-    stop = StopRequest()
-    stop.install()
+    stop = STOP
+    stop.install()  # again, in case main() was called without sdfric_ros.ros.entry (python -m, tests)
     args = list(sys.argv if argv is None else argv)
     node: Node | None = None
     executor = None
     code = 0
     try:  # every failure is reported in one line below; the node is closed and destroyed after it
         if prepare is not None:
-            prepare(args)
+            early = prepare(args)
+            if early is not None:
+                return int(early)
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         node = build(args)
         if body is not None:
@@ -139,8 +115,7 @@ def run(prog: str, build: Callable[[Sequence[str]], Node], argv: Sequence[str] |
         pass
     except Exception as exc:  # one line, never a traceback: InputError exit 2, anything else exit 1
         code = _report(prog, exc)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    stop.ignore()
     try:
         if node is not None and hasattr(node, "close"):
             node.close()  # a last status, a finalized bag

@@ -1,0 +1,144 @@
+"""The nodes run by hand: Ctrl-C/SIGTERM always stop them (under load), --help, misplaced arguments, bad
+params files, run-time parameters without the ros2 CLI (``sdfric param``)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from sdfric_ros.ros import harness
+from sdfric_ros.ros.params import CONTROLLER, PLANT
+
+from conftest import CONFIG
+
+pytestmark = pytest.mark.timeout(600)
+
+
+def _status(collector: harness.Collector, prefix: str) -> dict:
+    return next((v for k, v in collector.status.items() if k.startswith(prefix)), {})
+
+
+def _wait_for_process(collector: harness.Collector, proc: harness.Proc, timeout: float = 120) -> bool:
+    """Until a status published by this very process (its pid) has arrived."""
+    pid = proc.popen.pid
+    return collector.spin_until(lambda: any(st.get("pid") == pid for st in collector.status.values()), timeout,
+                                [proc])
+
+
+def test_sigint_and_sigterm_stop_every_node_within_a_second_under_load(domain, tmp_path):
+    """Each node, SIGINT and SIGTERM twice each, while the loop runs and two busy processes load the 2 cores."""
+    burners = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]
+    env = harness.ros_env(domain)
+    collector = harness.Collector(domain, states=False)
+    argv = {n: harness.node_command(n, [CONFIG / "sdfric.yaml"], {"sim_duration": 0.0}) for n in
+            ("plant", "controller", "monitor")}
+    procs = {n: harness.start(n, argv[n], env, tmp_path) for n in argv}
+    stops = []
+    try:
+        assert collector.spin_until(lambda: (_status(collector, "monitor:").get("n_samples") or 0) > 50, 120,
+                                    list(procs.values())), [p.output()[-500:] for p in procs.values()]
+        for trial in range(2):
+            for name in ("controller", "plant", "monitor"):
+                for sig in (signal.SIGINT, signal.SIGTERM):
+                    proc = procs[name]
+                    seconds = proc.terminate(sig, timeout=10.0)
+                    out = proc.output()
+                    stops.append((name, sig.name, seconds))
+                    assert seconds < 1.0, (name, sig.name, seconds)
+                    assert proc.popen.returncode == 0, (name, sig.name, out[-1000:])
+                    assert "Traceback" not in out and "FATAL" not in out, (name, sig.name, out[-1000:])
+                    procs[name] = harness.start(name, argv[name], env, tmp_path / f"{name}_{trial}_{sig.name}")
+                    assert _wait_for_process(collector, procs[name]), procs[name].output()[-1000:]
+    finally:
+        for b in burners:
+            b.kill()
+            b.wait()
+        for p in procs.values():
+            p.terminate(signal.SIGKILL)
+        collector.close()
+    assert len(stops) == 12
+
+
+def _run(*argv: str, env: dict | None = None, timeout: float = 120) -> subprocess.CompletedProcess:
+    return subprocess.run(list(argv), capture_output=True, text=True, timeout=timeout, env=env)
+
+
+EXE = os.path.join(os.path.dirname(sys.executable), "{}")
+
+
+def test_help_lists_the_parameters_and_exits_before_ros_starts():
+    out = _run(EXE.format("plant"), "--help")
+    assert out.returncode == 0 and out.stderr == ""
+    for name in PLANT:
+        assert f"\n  {name} (" in out.stdout, name
+    assert "wait_for_nodes (string, default controller, monitor, read-only)" in out.stdout
+    out = _run(EXE.format("controller"), "-h")
+    assert out.returncode == 0 and all(f"\n  {name} (" in out.stdout for name in CONTROLLER)
+    assert "allowed 0 <= kp <= 1e+06 (finite)" in out.stdout
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--params-file", "config/point_D.yaml"], ["'--params-file' is a ROS argument and must follow --ros-args",
+                                                "controller --ros-args --params-file config/point_D.yaml"]),
+    (["-p", "kp:=0.3"], ["'-p' is a ROS argument", "controller --ros-args -p kp:=0.3"]),
+    (["kp:=0.3"], ["'kp:=0.3' is a ROS argument"]),
+    (["run"], ["unexpected argument 'run'", "controller --help"]),
+])
+def test_an_argument_outside_ros_args_is_refused_with_the_right_form(argv, words):
+    out = _run(EXE.format("controller"), *argv)
+    assert out.returncode == 2 and out.stdout == ""
+    assert out.stderr.count("\n") == 1 and out.stderr.startswith("controller: error: "), out.stderr
+    for w in words:
+        assert w in out.stderr
+
+
+@pytest.mark.parametrize("text, words", [
+    ("/**:\n  kp: 0.5\n", ["/** has no ros__parameters section"]),
+    ("- 1\n- 2\n", ["must map node names to sections"]),
+    ("/**:\n  ros__parameters:\n    record_topics: [/joint_states, 3]\n", ["record_topics", "one type"]),
+    ("/**:\n  ros__parameters:\n    kp:\n", ["/**.ros__parameters.kp has no value"]),
+    ("/**:\n  ros__parameters:\n    kp: [1,\n", ["not valid YAML", "line"]),
+])
+def test_a_params_file_rcl_cannot_read_is_one_line(tmp_path, text, words):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(text)
+    out = _run(EXE.format("monitor"), "--ros-args", "--params-file", str(bad))
+    assert out.returncode == 2 and out.stderr.count("\n") == 1 and out.stderr.startswith("monitor: error: ")
+    assert "RCLError" not in out.stderr and "[rcl]" not in out.stderr, out.stderr
+    for w in words:
+        assert w in out.stderr, out.stderr
+
+
+def test_sdfric_param_sets_and_gets_a_running_nodes_parameter(domain, tmp_path):
+    env = harness.ros_env(domain)
+    collector = harness.Collector(domain, states=False)
+    ctrl = harness.start("controller", harness.node_command("controller", [CONFIG / "sdfric.yaml"]), env, tmp_path)
+    sdfric = [sys.executable, "-m", "sdfric_ros", "param"]
+    try:
+        assert _wait_for_process(collector, ctrl)
+        out = _run(*sdfric, "set", "/controller", "kp", "0.3", env=env)
+        assert out.returncode == 0 and out.stdout.strip() == "set kp = 0.3 on /controller", out.stderr
+        assert collector.spin_until(lambda: _status(collector, "controller:").get("kp") == 0.3, 60)
+        out = _run(*sdfric, "set", "/controller", "kp", "1", env=env)  # an integer for a double: taken as 1.0
+        assert out.returncode == 0, out.stderr
+        out = _run(*sdfric, "get", "/controller", "kp", "sample_period", env=env)
+        assert out.stdout.splitlines() == ["kp: 1.0", "sample_period: 0.002"]
+        out = _run(*sdfric, "set", "/controller", "kp", "-2.0", env=env)
+        assert out.returncode == 2 and out.stderr.count("\n") == 1
+        assert "refused kp = -2.0: Parameter kp out of range Min: 0.0, Max: 1000000.0" in out.stderr
+        out = _run(*sdfric, "set", "/controller", "sample_period", "0.001", env=env)
+        assert out.returncode == 2 and "Trying to set a read-only parameter: sample_period" in out.stderr
+        names = _run(*sdfric, "list", "/controller", env=env).stdout.split()
+        assert set(CONTROLLER) <= set(names)
+        out = _run(*sdfric, "get", "/nobody", "kp", "--timeout", "1", env=env)
+        assert out.returncode == 1 and out.stderr.count("\n") == 1 and "no service /nobody/get_parameters" in \
+            out.stderr
+    finally:
+        ctrl.terminate()
+        collector.close()
+    assert ctrl.popen.returncode == 0
