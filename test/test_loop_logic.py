@@ -159,7 +159,7 @@ def test_every_default_is_valid_and_every_node_parameter_is_specified():
 
 @pytest.mark.parametrize("name, value, words", [
     ("kp", -0.1, ["kp", "out of range", "0 <= kp"]),
-    ("sample_period", 0.0, ["sample_period", "0 < sample_period"]),
+    ("sample_period", 0.0, ["sample_period", "1e-07 <= sample_period <= 10"]),
     ("inertia", math.inf, ["inertia", "not finite"]),
     ("max_effort", 0.0, ["max_effort"]),
     ("time_mode", "fast", ["time_mode", "sim, realtime"]),

@@ -103,7 +103,7 @@ def test_sdfric_loop_prints_the_verdict_next_to_the_theory():
 # --- parameters -----------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("exe, override, words", [
-    ("plant", "inertia:=-1.0", ["inertia", "0 < inertia"]),
+    ("plant", "inertia:=-1.0", ["inertia", "1e-12 <= inertia <= 1000"]),
     ("plant", "time_mode:=fast", ["time_mode", "sim, realtime"]),
     ("controller", "kp:=-0.5", ["kp", "0 <= kp <= 1e+06"]),
     ("controller", "sample_period:=2", ["sample_period", "integer", "2.0"]),

@@ -18,7 +18,8 @@ from pathlib import Path
 
 from matplotlib.figure import Figure
 
-from sdfric_ros.core.errors import ConfigError, ParameterError
+from sdfric_ros.core import files
+from sdfric_ros.core.errors import ConfigError
 
 __all__ = ["FORMATS", "PLOT_FORMATS", "DPI", "YELLOW", "GREEN", "GREY", "RED", "BLUE", "new_figure", "check_output",
            "save_figure", "figure_bytes"]
@@ -46,19 +47,8 @@ def new_figure(width: int = 1000, height: int = 700) -> Figure:
 
 
 def check_output(path: str | Path, option: str = "--out", formats: tuple[str, ...] | None = FORMATS) -> Path:
-    """Fail fast, before any computing, on a bad extension, a directory or a missing parent directory.
-
-    ``formats=None`` accepts any extension (CSV files).
-    """
-    out = Path(path)
-    if formats is not None and out.suffix.lower() not in formats:
-        raise ParameterError(f"{option} {str(path)!r}: the extension must be {' or '.join(formats)}")
-    if out.is_dir():
-        raise ConfigError(f"{option} {str(path)!r} is a directory, not a file")
-    if not out.parent.is_dir():
-        raise ConfigError(f"{option} {str(path)!r} cannot be written: the directory {str(out.parent)!r} "
-                          "does not exist")
-    return out
+    """:func:`sdfric_ros.core.files.check_output` with the figure formats by default."""
+    return files.check_output(path, option, formats)
 
 
 def save_figure(fig: Figure, path: str | Path, option: str = "--out", formats: tuple[str, ...] = FORMATS) -> Path:

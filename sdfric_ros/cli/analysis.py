@@ -61,14 +61,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run_points)
 
     p = sub.add_parser("stability", help="analytic verdicts for one (tau, kp)")
-    p.add_argument("--tau", type=real("tau", low=0.0, low_open=True), required=True, help="sampling period [s]")
-    p.add_argument("--kp", type=real("kp", low=0.0), required=True, help="gain [N m/rad]")
+    p.add_argument("--tau", type=real("tau", "sample_period"), required=True, help="sampling period [s]")
+    p.add_argument("--kp", type=real("kp", "kp"), required=True, help="gain [N m/rad]")
     add_disk_options(p)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=run_stability)
 
     p = sub.add_parser("boundary", help="dimensionless stability limits at one theta")
-    p.add_argument("--theta", type=real("theta", low=0.0, low_open=True), required=True)
-    p.add_argument("--sigma-over-x0", type=real("sigma-over-x0", low=0.0, low_open=True), default=1.0)
+    p.add_argument("--theta", type=real("theta", "theta"), required=True)
+    p.add_argument("--sigma-over-x0", type=real("sigma-over-x0", "sigma_over_x0"), default=1.0)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=run_boundary)

@@ -8,26 +8,34 @@ from pathlib import Path
 
 from sdfric_ros.bench import SUITES, suite
 from sdfric_ros.bench.common import replace_section
+from sdfric_ros.cli.common import int_in
+from sdfric_ros.core.files import check_output
+from sdfric_ros.core.errors import ConfigError
 
 __all__ = ["register"]
 
 
 def run_bench(args: argparse.Namespace) -> int:
-    fn, title = suite(args.what)
+    if args.markdown:
+        check_output(args.markdown, "--markdown", formats=(".md",))  # before minutes of measuring
+    fn, title = suite(args.suite)
     body = fn(args.repeat)
     print(body)
     if args.markdown:
-        replace_section(Path(args.markdown), args.what, body, title)
-        print(f"\nwrote section '{args.what}' of {args.markdown}", file=sys.stderr)
+        try:
+            replace_section(Path(args.markdown), args.suite, body, title)
+        except OSError as exc:
+            raise ConfigError(f"--markdown {args.markdown!r} cannot be written: {exc.strerror or exc}") from None
+        print(f"\nwrote section '{args.suite}' of {args.markdown}", file=sys.stderr)
     return 0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="benchmarks; write their tables into BENCHMARKS.md")
-    p.add_argument("what", choices=tuple(SUITES),
+    p.add_argument("suite", choices=tuple(SUITES), metavar="SUITE",
                    help="sim: exact simulator vs solve_ivp with events; chart: the 200 x 200 simulated chart, "
                    "batch vs scalar simulator; bag: bag record/analyze throughput vs rosbags; "
                    "ros: the node loop vs raw rclpy")
     p.add_argument("--markdown", metavar="FILE", help="replace this benchmark's section in FILE")
-    p.add_argument("--repeat", type=int, default=3)
+    p.add_argument("--repeat", type=int_in("repeat", 1, 100), default=3, help="best of N runs [default 3]")
     p.set_defaults(func=run_bench)

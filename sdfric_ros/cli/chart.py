@@ -69,15 +69,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--config", metavar="FILE", help="YAML configuration (default: config/paper.yaml)")
     p.add_argument("--out", metavar="FILE.png|.svg", help="output image (default chart_KIND.png)")
     p.add_argument("--csv", metavar="FILE", help="write the boundary curves, one column per curve (SI units)")
-    p.add_argument("--sigma-over-x0", type=real("sigma-over-x0", low=0.0, low_open=True), default=1.0,
+    p.add_argument("--sigma-over-x0", type=real("sigma-over-x0", "sigma_over_x0"), default=1.0,
                    help="sigma/x0 of the Eq. 24 region in the dimensionless-friction chart (default 1)")
     p.add_argument("--grid", type=int_in("grid", 2, MAX_GRID), default=200,
                    help="simulated: N x N cells (default 200)")
-    p.add_argument("--duration", type=real("duration", low=0.0, low_open=True), default=3.0,
+    p.add_argument("--duration", type=real("duration", "duration"), default=3.0,
                    help="simulated: physical time per cell [s] (default 3)")
-    p.add_argument("--tau-max", type=real("tau-max", low=0.0, low_open=True),
+    p.add_argument("--tau-max", type=real("tau-max", "sample_period"),
                    help="dimensional/simulated: largest sampling period [s] (default from the config's points)")
-    p.add_argument("--kp-max", type=real("kp-max", low=0.0, low_open=True),
+    p.add_argument("--kp-max", type=real("kp-max", low=0.0, low_open=True, high=1e6),
                    help="dimensional/simulated: largest gain [N m/rad] (default from the config's points)")
     add_size_options(p, 1000, 700)
     p.set_defaults(func=run_chart)
@@ -87,8 +87,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--config", metavar="FILE", help="YAML configuration (default: config/paper.yaml)")
     p.add_argument("--grid", type=int_in("grid", 2, MAX_GRID), default=200,
                    help="simulated chart: N x N cells (default 200)")
-    p.add_argument("--duration", type=real("duration", low=0.0, low_open=True), default=3.0,
+    p.add_argument("--duration", type=real("duration", "duration"), default=3.0,
                    help="simulated chart: physical time per cell [s] (default 3)")
-    p.add_argument("--sigma-over-x0", type=real("sigma-over-x0", low=0.0, low_open=True), default=1.0,
+    p.add_argument("--sigma-over-x0", type=real("sigma-over-x0", "sigma_over_x0"), default=1.0,
                    help="sigma/x0 of the dimensionless-friction chart (default 1)")
     p.set_defaults(func=run_report)

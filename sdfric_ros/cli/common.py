@@ -9,9 +9,9 @@ import sys
 from typing import Callable, Sequence
 
 from sdfric_ros.core.config import Config, Point, load_config
-from sdfric_ros.core.errors import ParameterError, UsageError
+from sdfric_ros.core.errors import InputError, UsageError
 from sdfric_ros.core.formatting import format_value
-from sdfric_ros.core.parameters import check_real
+from sdfric_ros.core.parameters import LIMITS, check_real, shown
 
 __all__ = ["Parser", "real", "int_in", "add_size_options", "figure_size", "print_json", "table",
            "add_disk_options", "config_from_args", "point_from_args", "MIN_PX", "MAX_PX"]
@@ -19,24 +19,49 @@ __all__ = ["Parser", "real", "int_in", "add_size_options", "figure_size", "print
 MIN_PX, MAX_PX = 100, 10000
 
 
+#: What argparse must take for a negative number, not an option: -4, -.5, -4e-1, -1E+3, -inf, -nan.
+_NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.IGNORECASE)
+
+
 class Parser(argparse.ArgumentParser):
-    """An ArgumentParser whose errors are :class:`UsageError` (one line, exit 2), never a usage dump."""
+    """An ArgumentParser whose errors are :class:`UsageError` (one line, exit 2), never a usage dump.
+
+    Negative numbers in exponent form (``--x0 -4e-1``) are values, not options.
+    """
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = _NEGATIVE_NUMBER
 
     def error(self, message: str) -> None:
         raise UsageError(message)
 
+    def _get_value(self, action: argparse.Action, arg_string: str):
+        """argparse turns any ValueError of a type function into "invalid X value": ours name the option and
+        what is allowed (``--tau = 0 is out of range: allowed ...``), so they pass as they are."""
+        type_func = self._registry_get("type", action.type, action.type)
+        try:
+            return type_func(arg_string)
+        except InputError:
+            raise
+        except argparse.ArgumentTypeError as exc:
+            raise argparse.ArgumentError(action, str(exc)) from None
+        except (TypeError, ValueError):
+            name = getattr(action.type, "__name__", repr(action.type))
+            raise argparse.ArgumentError(action, f"invalid {name} value: {shown(arg_string)}") from None
 
-def real(name: str, **rng) -> Callable[[str], float]:
-    """argparse type: a float validated with the parameter's range (the message names it)."""
+
+def real(name: str, limit: str | None = None, **rng) -> Callable[[str], float]:
+    """argparse type: a float within the quantity's :data:`~sdfric_ros.core.parameters.LIMITS` (``limit``)
+    or the given range; the message names the option and what is allowed."""
     def convert(text: str) -> float:
         try:
             value = float(text)
         except ValueError:
-            raise UsageError(f"--{name} = {text!r} is not a number") from None
-        try:
-            return check_real(f"--{name}", value, **rng)
-        except ParameterError as exc:
-            raise UsageError(str(exc)) from None
+            raise UsageError(f"--{name} = {shown(text)} is not a number") from None
+        if limit is not None:
+            return LIMITS[limit].check(value, f"--{name}")
+        return check_real(f"--{name}", value, **rng)
     convert.__name__ = name
     return convert
 
@@ -47,10 +72,10 @@ def int_in(name: str, low: int, high: int) -> Callable[[str], int]:
         try:
             value = int(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"--{name} = {text!r} is not an integer: allowed "
-                                             f"{low} <= {name} <= {high}") from None
+            raise UsageError(f"--{name} = {shown(text)} is not an integer: allowed {low} <= {name} <= {high}") \
+                from None
         if not low <= value <= high:
-            raise argparse.ArgumentTypeError(f"--{name} = {value} is out of range: allowed {low} <= {name} <= {high}")
+            raise UsageError(f"--{name} = {value} is out of range: allowed {low} <= {name} <= {high}")
         return value
     convert.__name__ = name
     return convert
@@ -60,12 +85,11 @@ def _size(text: str) -> tuple[int, int]:
     """argparse type for ``--size WxH`` in pixels."""
     m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", text)
     if not m:
-        raise argparse.ArgumentTypeError(f"--size = {text!r} is not WIDTHxHEIGHT in pixels (e.g. 1000x700)")
+        raise UsageError(f"--size = {shown(text)} is not WIDTHxHEIGHT in pixels (e.g. 1000x700)")
     w, h = int(m.group(1)), int(m.group(2))
     for name, v in (("width", w), ("height", h)):
         if not MIN_PX <= v <= MAX_PX:
-            raise argparse.ArgumentTypeError(f"--size {name} = {v} is out of range: allowed {MIN_PX} <= {name} <= "
-                                             f"{MAX_PX}")
+            raise UsageError(f"--size {name} = {v} is out of range: allowed {MIN_PX} <= {name} <= {MAX_PX}")
     return w, h
 
 
@@ -104,14 +128,15 @@ def add_disk_options(p: argparse.ArgumentParser, *, with_run: bool = False) -> N
     """``--config`` and the disk overrides ``--m --b --fc --x0`` (with ``with_run`` also ``--v0 --setpoint
     --duration``)."""
     p.add_argument("--config", metavar="FILE", help="YAML configuration (default: the package's config/paper.yaml)")
-    p.add_argument("--m", type=real("m", low=0.0, low_open=True), help="inertia [kg m^2]")
-    p.add_argument("--b", type=real("b", low=0.0), help="viscous damping [N m s]")
-    p.add_argument("--fc", type=real("fc", low=0.0), help="Coulomb friction [N m]")
-    p.add_argument("--x0", type=real("x0"), help="initial angle [rad]")
+    p.add_argument("--m", type=real("m", "inertia"), help="inertia [kg m^2]")
+    p.add_argument("--b", type=real("b", "viscous_damping"), help="viscous damping [N m s]")
+    p.add_argument("--fc", type=real("fc", "coulomb_friction"), help="Coulomb friction [N m]")
+    p.add_argument("--x0", type=real("x0", "initial_position"), help="initial angle [rad]")
     if with_run:
-        p.add_argument("--v0", type=real("v0"), help="initial angular velocity [rad/s]")
-        p.add_argument("--setpoint", type=real("setpoint"), help="desired angle x_d [rad]")
-        p.add_argument("--duration", type=real("duration", low=0.0, low_open=True), help="simulated time [s]")
+        p.add_argument("--v0", type=real("v0", "initial_velocity"), help="initial angular velocity [rad/s]")
+        p.add_argument("--setpoint", type=real("setpoint", "setpoint"), help="desired angle x_d [rad]")
+        p.add_argument("--duration", type=real("duration", "duration"),
+                       help="simulated time [s] (at most 1e7 sampling instants)")
 
 
 def config_from_args(args: argparse.Namespace) -> Config:

@@ -27,6 +27,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("lifecycle", help="a lifecycle node's state, or a transition (no ros2 CLI needed)")
     p.add_argument("node", metavar="NODE", help="e.g. /controller")
     p.add_argument("transition", choices=("get", *TRANSITIONS), metavar="get|" + "|".join(TRANSITIONS))
-    p.add_argument("--timeout", type=real("timeout", low=0.0, low_open=True), default=10.0,
+    p.add_argument("--timeout", type=real("timeout", low=0.0, low_open=True, high=1e5), default=10.0,
                    help="seconds to wait for the node [default 10]")
     p.set_defaults(func=run_lifecycle)

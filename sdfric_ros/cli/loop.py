@@ -10,17 +10,22 @@ import numpy as np
 
 from sdfric_ros.cli.common import real
 from sdfric_ros.core.config import load_config, package_config_dir
-from sdfric_ros.core.errors import ConfigError, RuntimeFailure
+from sdfric_ros.core.errors import ConfigError, RuntimeFailure, UsageError
 from sdfric_ros.core.formatting import format_value
 from sdfric_ros.core.simulator import simulate
 from sdfric_ros.ros import harness
+from sdfric_ros.ros.params import check_params_file
 
 __all__ = ["register", "params_file_for", "loop_report"]
 
 
 def params_file_for(point: str | None, params_file: str | None = None) -> Path:
-    """``--params-file`` wins; else ``config/point_<P>.yaml`` for a point; else ``config/sdfric.yaml``."""
+    """``--params-file``, or ``config/point_<P>.yaml`` for a point, or ``config/sdfric.yaml`` -- checked the
+    way the nodes will read it, before any of them starts."""
+    if params_file and point:
+        raise UsageError(f"give either --point {point} or --params-file {params_file}, not both")
     if params_file:
+        check_params_file(params_file)
         return Path(params_file)
     path = package_config_dir() / (f"point_{point}.yaml" if point else "sdfric.yaml")
     if not path.is_file():
@@ -71,6 +76,9 @@ def run_loop(args: argparse.Namespace) -> int:
     with tempfile.TemporaryDirectory(prefix="sdfric_loop_") as tmp:
         run = harness.run_loop([params_file], args.duration, overrides=overrides, log_dir=args.log_dir or tmp,
                                timeout=args.timeout)
+        for name, code in run.early_exits.items():
+            last = (run.outputs[name].strip().splitlines() or ["(no output)"])[-1]
+            raise RuntimeFailure(f"{name} exited with status {code} before the run completed: {last}")
         if not run.completed:
             tail = " | ".join(line for out in run.outputs.values() for line in out.splitlines()[-2:])
             raise RuntimeFailure(f"the loop did not complete within {args.timeout:g} s "
@@ -88,9 +96,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("loop", help="plant, controller, monitor as ROS 2 processes (sim mode): monitor vs theory")
     p.add_argument("--point", metavar="NAME", help="Table 2 point: config/point_NAME.yaml (default: sdfric.yaml)")
     p.add_argument("--params-file", metavar="FILE", help="a ROS 2 params file instead")
-    p.add_argument("--duration", type=real("duration", low=0.0, low_open=True), default=2.0,
+    p.add_argument("--duration", type=real("duration", "duration"), default=2.0,
                    help="simulated time [s]")
-    p.add_argument("--timeout", type=real("timeout", low=0.0, low_open=True), default=120.0, help="wall [s]")
+    p.add_argument("--timeout", type=real("timeout", low=0.0, low_open=True, high=1e5), default=120.0, help="wall [s]")
     p.add_argument("--log-dir", metavar="DIR", help="keep the nodes' logs here")
     p.add_argument("--record", metavar="BAG_DIR", help="the monitor records the run into a new bag under BAG_DIR")
     p.set_defaults(func=run_loop)

@@ -42,6 +42,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("verb", choices=("list", "get", "set"), metavar="list|get|set")
     p.add_argument("node", metavar="NODE", help="e.g. /controller")
     p.add_argument("name", nargs="*", metavar="NAME [VALUE]", help="get: names; set: NAME VALUE")
-    p.add_argument("--timeout", type=real("timeout", low=0.0, low_open=True), default=10.0,
+    p.add_argument("--timeout", type=real("timeout", low=0.0, low_open=True, high=1e5), default=10.0,
                    help="seconds to wait for the node [default 10]")
     p.set_defaults(func=run_param)

@@ -11,9 +11,9 @@ import numpy as np
 from sdfric_ros.cli.common import add_disk_options, config_from_args, point_from_args, print_json, real, table
 from sdfric_ros.core import stability
 from sdfric_ros.core.config import Config, Point
-from sdfric_ros.core.errors import ConfigError, ParameterError
+from sdfric_ros.core.errors import ConfigError, ParameterError, UsageError
 from sdfric_ros.core.point_analysis import run_point, velocity_amplitude
-from sdfric_ros.core.simulator import SimulationResult
+from sdfric_ros.core.simulator import MAX_SAMPLES, SimulationResult, n_samples_for
 
 __all__ = ["register"]
 
@@ -50,12 +50,19 @@ def write_csv(path: str, run: SimulationResult, dense: float | None) -> None:
 
 
 def run_simulate(args: argparse.Namespace) -> int:
+    if args.dense is not None and not args.csv:
+        raise UsageError("--dense DT sets the rows of --csv FILE: give --csv too")
     if args.plot:
         from sdfric_ros.charts.figure import check_output
         check_output(args.plot, "--plot")  # before any computing
     config = config_from_args(args)
     point = point_from_args(args, config)
     control = config.control(point)
+    if args.dense is not None:
+        rows = n_samples_for(config.duration, args.dense)
+        if rows > MAX_SAMPLES:
+            raise UsageError(f"--dense {args.dense:g} over {config.duration:g} s is {rows:.3g} rows: allowed at most "
+                             f"{MAX_SAMPLES:.0e} (a larger DT or a shorter --duration)")
     disk = config.disk
     if args.model == "effective":
         disk = stability.effective_disk(disk, _velocity_amplitude(config, point))
@@ -84,13 +91,13 @@ def run_simulate(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("simulate", help="exact simulation of one point")
     p.add_argument("--point", metavar="NAME")
-    p.add_argument("--tau", type=real("tau", low=0.0, low_open=True), help="sampling period [s]")
-    p.add_argument("--kp", type=real("kp", low=0.0), help="gain [N m/rad]")
+    p.add_argument("--tau", type=real("tau", "sample_period"), help="sampling period [s]")
+    p.add_argument("--kp", type=real("kp", "kp"), help="gain [N m/rad]")
     add_disk_options(p, with_run=True)
     p.add_argument("--model", choices=("nonlinear", "effective"), default="nonlinear")
     p.add_argument("--csv", metavar="FILE", help="write t,x,v,u at every sampling instant")
-    p.add_argument("--dense", type=real("dense", low=0.0, low_open=True), metavar="DT",
-                   help="with --csv: rows at multiples of DT [s] instead")
+    p.add_argument("--dense", type=real("dense", "sample_period"), metavar="DT",
+                   help="with --csv: rows at multiples of DT [s] instead (at most 1e7 rows)")
     p.add_argument("--plot", metavar="FILE.png|.svg",
                    help="draw the Fig. 5/6-style history: nonlinear and effective model, stick band, envelope")
     p.add_argument("--json", action="store_true")

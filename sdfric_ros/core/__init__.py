@@ -16,6 +16,8 @@ Nothing here imports rclpy, matplotlib or any other subpackage of sdfric_ros
 ``config``          YAML configurations (paper.yaml and ROS params files)
 ``diagnostics``     the monitor <-> analyze key contract and value text format
 ``formatting``      values as text for people
+``files``           output paths checked before any computing
+``progress``        the progress bar (terminals only)
 """
 
 from sdfric_ros.core.contracts import Envelope, Outcome, TABLE1_VELOCITY_AMPLITUDE

@@ -44,14 +44,17 @@ from sdfric_ros.core.contracts import Outcome
 from sdfric_ros.core.errors import ParameterError
 from sdfric_ros.core.exponential import phi1_array, phi2_array
 from sdfric_ros.core.parameters import check_real
+from sdfric_ros.core.simulator import DIVERGED
 
-__all__ = ["REST", "GROWING", "UNDECIDED", "BATCH_OUTCOMES", "BatchResult", "slip", "time_to_zero_velocity",
+__all__ = ["REST", "GROWING", "UNDECIDED", "BATCH_OUTCOMES", "MAX_CELL_SAMPLES", "BatchResult", "slip", "time_to_zero_velocity",
            "propagate_batch", "n_samples_for", "simulate_batch"]
 
 #: Outcome codes of :attr:`BatchResult.outcome` (:attr:`Outcome.code`).
 REST, GROWING, UNDECIDED = Outcome.REST.code, Outcome.GROWING.code, Outcome.UNDECIDED.code
 #: The outcomes a batch cell can have, in code order.
 BATCH_OUTCOMES = (Outcome.REST, Outcome.GROWING, Outcome.UNDECIDED)
+#: At most this many sampling intervals (cells x samples) per :func:`simulate_batch` call.
+MAX_CELL_SAMPLES = 2e10
 
 
 @dataclass
@@ -264,6 +267,11 @@ def simulate_batch(inertia: ArrayLike, viscous_damping: ArrayLike, coulomb_frict
     n_cells = columns["m"].size
     n_total = n_samples_for(duration, columns["tau"]) if n_cells else np.zeros(0, np.int64)
     n_max = int(n_total.max()) if n_cells else 0
+    work = float(np.sum(n_total, dtype=float))
+    if work > MAX_CELL_SAMPLES:
+        raise ParameterError(f"{n_cells} cells of duration = {duration:g} s are {work:.3g} sampling intervals: "
+                             f"allowed at most {MAX_CELL_SAMPLES:.0e} per call (fewer cells, a shorter duration "
+                             "or a longer sample period)")
     out = _Results(n_cells, n_max, columns["x"], columns["v"], record)
     cells = _ActiveCells(columns, n_total)
     clamp = bool(np.isfinite(columns["umax"]).any())
@@ -399,6 +407,14 @@ def _step(cells: _ActiveCells, out: _Results, u: np.ndarray, j: int, growth_fact
     col = cells.col
     cells.x, cells.v, event, t_ev, x_ev = propagate_batch(cells.x, cells.v, u, col["tau"], col["m"], col["b"],
                                                           col["fc"], cells.viscous)
+    diverged = ~((np.abs(cells.x) <= DIVERGED) & (np.abs(cells.v) <= DIVERGED))  # NaN included
+    if diverged.any():  # as the scalar simulator: growing, integration stops before the values overflow
+        out.outcome[cells.index[diverged]] = GROWING
+        out.store(cells, diverged, j + 1)  # as the scalar simulator counts them: the diverged state is not one
+        keep = ~diverged
+        cells.keep(keep)
+        event, t_ev, x_ev = event[keep], t_ev[keep], x_ev[keep]
+        col = cells.col
     hit = np.flatnonzero(event)
     if not hit.size:
         return

@@ -24,7 +24,7 @@ import yaml
 
 from sdfric_ros.core.contracts import TABLE1_VELOCITY_AMPLITUDE
 from sdfric_ros.core.errors import ConfigError
-from sdfric_ros.core.parameters import ControlParameters, DiskParameters, InitialState, check_real
+from sdfric_ros.core.parameters import LIMITS, ControlParameters, DiskParameters, InitialState, check_double
 
 __all__ = ["SELF_CONSISTENT", "Point", "Config", "package_config_dir", "default_config_path", "read_yaml",
            "ros_parameters", "read_ros_params_file", "load_config"]
@@ -70,8 +70,8 @@ class Config:
                               d.get("coulomb_friction", disk.coulomb_friction))
         initial = InitialState(d.get("initial_position", self.initial.position),
                                d.get("initial_velocity", self.initial.velocity))
-        setpoint = check_real("setpoint", d.get("setpoint", self.setpoint))
-        duration = check_real("duration", d.get("duration", self.duration), low=0.0, low_open=True)
+        setpoint = LIMITS["setpoint"].check(d.get("setpoint", self.setpoint), "setpoint")
+        duration = LIMITS["duration"].check(d.get("duration", self.duration), "duration")
         return replace(self, disk=disk, initial=initial, setpoint=setpoint, duration=duration)
 
 
@@ -113,7 +113,7 @@ def _check_keys(section: dict, allowed: tuple[str, ...], where: str) -> None:
 def _velocity_amplitude(value: object, where: str) -> float | str:
     if value == SELF_CONSISTENT:
         return SELF_CONSISTENT
-    return check_real(where, value, low=0.0, low_open=True)
+    return LIMITS["velocity_amplitude"].check(value, where)
 
 
 def read_yaml(path: str | Path) -> object:
@@ -286,22 +286,23 @@ def load_config(path: str | Path | None = None) -> Config:
     for key in ("inertia", "viscous_damping", "coulomb_friction"):
         if key not in disk_s:
             raise ConfigError(f"disk.{key} is missing in {source!r}: it is required (SI units)")
-    disk = DiskParameters(disk_s["inertia"], disk_s["viscous_damping"], disk_s["coulomb_friction"])
+    disk = DiskParameters(*(_value(disk_s, key, f"disk.{key}", key) for key in
+                            ("inertia", "viscous_damping", "coulomb_friction")))
     init_s = _mapping(data.get("initial"), "initial")
     _check_keys(init_s, ("position", "velocity"), "initial")
-    initial = InitialState(init_s.get("position", 0.0), init_s.get("velocity", 0.0))
+    initial = InitialState(_value(init_s, "position", "initial.position", "initial_position", 0.0),
+                           _value(init_s, "velocity", "initial.velocity", "initial_velocity", 0.0))
     ctrl_s = _mapping(data.get("control"), "control")
     _check_keys(ctrl_s, ("setpoint", "max_effort"), "control")
-    setpoint = check_real("control.setpoint", ctrl_s.get("setpoint", 0.0))
-    max_effort = check_real("control.max_effort", ctrl_s.get("max_effort", math.inf), low=0.0,
-                            low_open=True, allow_inf=True)
+    setpoint = _value(ctrl_s, "setpoint", "control.setpoint", "setpoint", 0.0)
+    max_effort = _value(ctrl_s, "max_effort", "control.max_effort", "max_effort", math.inf)
     df_s = _mapping(data.get("describing_function"), "describing_function")
     _check_keys(df_s, ("velocity_amplitude",), "describing_function")
     velocity_amplitude = _velocity_amplitude(df_s.get("velocity_amplitude", TABLE1_VELOCITY_AMPLITUDE),
                                              "describing_function.velocity_amplitude")
     run_s = _mapping(data.get("run"), "run")
     _check_keys(run_s, ("duration",), "run")
-    duration = check_real("run.duration", run_s.get("duration", 5.0), low=0.0, low_open=True)
+    duration = _value(run_s, "duration", "run.duration", "duration", 5.0)
     points: dict[str, Point] = {}
     for name, spec in _mapping(data.get("points"), "points").items():
         spec = _mapping(spec, f"points.{name}")
@@ -309,26 +310,32 @@ def load_config(path: str | Path | None = None) -> Config:
         for key in ("sample_period", "kp"):
             if key not in spec:
                 raise ConfigError(f"points.{name}.{key} is missing in {source!r}: it is required")
-        tau = check_real(f"points.{name}.sample_period", spec["sample_period"], low=0.0, low_open=True)
-        kp = check_real(f"points.{name}.kp", spec["kp"], low=0.0)
-        points[str(name)] = Point(str(name), tau, kp)
+        points[str(name)] = Point(str(name), _value(spec, "sample_period", f"points.{name}.sample_period",
+                                                    "sample_period"),
+                                  _value(spec, "kp", f"points.{name}.kp", "kp"))
     return Config(disk, initial, points, setpoint, max_effort, velocity_amplitude, duration, source)
 
 
+def _value(section: dict, key: str, where: str, limit: str, default: float | None = None) -> float:
+    """A number of the analysis layout within the quantity's :data:`LIMITS` (ints welcome, booleans not)."""
+    return LIMITS[limit].check(section.get(key, default), where)
+
+
 def _from_ros_parameters(p: dict, source: str, name: str) -> Config:
-    def get(key: str, default: float | None = None, **rng) -> float:
+    def get(key: str, default: float | None = None) -> float:
+        """The nodes' rule: a double written as a double (``kp: 1`` is an integer parameter for rcl)."""
         if key not in p:
             if default is None:
                 raise ConfigError(f"{key} is missing in {source!r}: it is required")
             return default
-        return check_real(key, p[key], **rng)
+        return check_double(key, p[key], LIMITS[key])
 
     disk = DiskParameters(get("inertia"), get("viscous_damping"), get("coulomb_friction"))
     initial = InitialState(get("initial_position", 0.0), get("initial_velocity", 0.0))
     points = {}
     if "sample_period" in p or "kp" in p:
-        points[name] = Point(name, get("sample_period", low=0.0, low_open=True), get("kp", low=0.0))
-    max_effort = get("max_effort", math.inf, low=0.0, low_open=True, allow_inf=True)
+        points[name] = Point(name, get("sample_period"), get("kp"))
+    max_effort = get("max_effort", math.inf)
     va = p.get("velocity_amplitude", TABLE1_VELOCITY_AMPLITUDE)
     return Config(disk, initial, points, get("setpoint", 0.0), max_effort,
                   _velocity_amplitude(va, "velocity_amplitude"), 5.0, source)

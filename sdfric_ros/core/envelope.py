@@ -40,6 +40,8 @@ __all__ = ["LINEAR_BAND", "EnvelopeEstimate", "classify", "EnvelopeEstimator", "
 
 #: |q| at or below this is a linear envelope.
 LINEAR_BAND = 0.05
+#: A last half-cycle amplitude this many times the first is a growing envelope (the simulators' growth rule).
+GROWTH_FACTOR = 1.02
 
 
 @dataclass(frozen=True)
@@ -288,6 +290,8 @@ class EnvelopeEstimator:
             r = cab / caa
         c = r * mean_a - mean_b
         envelope, q = classify(r, c, amplitudes[0])
+        if amplitudes[-1] > GROWTH_FACTOR * amplitudes[0]:  # whatever the fit says: the amplitudes increase
+            envelope = Envelope.GROWING
         limit = c / (r - 1.0) if r > 1.0 and c > 0.0 else None
         delta = c / (1.0 + r) if c > 0.0 and r > -1.0 else None
         return EnvelopeEstimate(envelope, r=r, c=c, q=q, limit_cycle_amplitude=limit, delta=delta, **common)

@@ -24,8 +24,18 @@ from dataclasses import dataclass
 
 from sdfric_ros.core.errors import ParameterError
 
-__all__ = ["check_real", "describe_range", "DiskParameters", "ControlParameters", "InitialState", "Dimensionless",
-           "dimensionless"]
+__all__ = ["check_real", "check_double", "describe_range", "shown", "Limit", "LIMITS", "DiskParameters",
+           "ControlParameters", "InitialState", "Dimensionless", "dimensionless"]
+
+
+def shown(value: object, limit: int = 60) -> str:
+    """``repr(value)`` for a message, cut to ``limit`` characters (a 100,000-character value is not echoed).
+
+    >>> shown("x" * 1000)[:8], len(shown("x" * 1000))
+    ("'xxxxxxx", 66)
+    """
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit] + " [...]"
 
 
 def check_real(name: str, value: object, *, low: float | None = None, high: float | None = None,
@@ -61,12 +71,17 @@ def check_real(name: str, value: object, *, low: float | None = None, high: floa
     """
     allowed = describe_range(name, low=low, high=high, low_open=low_open, high_open=high_open,
                              allow_inf=allow_inf)
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    if isinstance(value, bool):
+        raise ParameterError(f"{name} = {value!r} is a boolean, not a number: allowed {allowed}")
+    if not isinstance(value, (int, float)):
         try:
             value = float(value)  # numpy scalars, numeric strings from the command line
-        except (TypeError, ValueError):
-            raise ParameterError(f"{name} = {value!r} is not a number: allowed {allowed}") from None
-    value = float(value)
+        except (TypeError, ValueError, OverflowError):
+            raise ParameterError(f"{name} = {shown(value)} is not a number: allowed {allowed}") from None
+    try:
+        value = float(value)
+    except OverflowError:  # an integer beyond the float range
+        raise ParameterError(f"{name} = {shown(value)} is out of range: allowed {allowed}") from None
     if math.isnan(value) or (math.isinf(value) and not allow_inf):
         raise ParameterError(f"{name} = {value} is not finite: allowed {allowed}")
     bad = ((low is not None and (value < low or (low_open and value == low)))
@@ -74,6 +89,27 @@ def check_real(name: str, value: object, *, low: float | None = None, high: floa
     if bad:
         raise ParameterError(f"{name} = {value:g} is out of range: allowed {allowed}")
     return value
+
+
+def check_double(name: str, value: object, limit: "Limit") -> float:
+    """A double of a ROS parameter or a ROS params file: the same rule for the nodes and the CLI.
+
+    An integer is refused (rcl would make it an integer parameter: ``write 1.0``), a boolean or
+    a string too; the value must be within ``limit``.
+
+    >>> check_double("kp", 0.5, LIMITS["kp"])
+    0.5
+    >>> check_double("kp", 1, LIMITS["kp"])  # doctest: +IGNORE_EXCEPTION_DETAIL
+    Traceback (most recent call last):
+    ParameterError: kp = 1 has the wrong type (integer): write 1.0; allowed 0 <= kp <= 1e+06 (finite)
+    """
+    if isinstance(value, int) and not isinstance(value, bool):
+        raise ParameterError(f"{name} = {value} has the wrong type (integer): write {value}.0; allowed "
+                             f"{limit.describe(name)}")
+    if not isinstance(value, float):
+        raise ParameterError(f"{name} = {shown(value)} has the wrong type: expected a floating-point number; "
+                             f"allowed {limit.describe(name)}")
+    return limit.check(value, name)
 
 
 def describe_range(name: str, *, low: float | None = None, high: float | None = None,
@@ -89,6 +125,45 @@ def describe_range(name: str, *, low: float | None = None, high: float | None = 
     if low is not None and high is None:
         text = f"{name} {'>' if low_open else '>='} {low:g}"
     return text + ("" if allow_inf else " (finite)")
+
+
+@dataclass(frozen=True)
+class Limit:
+    """The range a user may give a quantity: every input path (CLI flags, config files, node parameters) uses it.
+
+    The ranges are wide (a 1 mm disk to a flywheel, 0.1 us to 10 s samples) and keep every derived
+    quantity finite: without them a value like ``--m 5e-324`` or ``--tau 1e308`` overflows.
+    """
+
+    low: float | None
+    high: float | None
+    low_open: bool = False
+    allow_inf: bool = False
+
+    def check(self, value: object, name: str) -> float:
+        return check_real(name, value, low=self.low, high=self.high, low_open=self.low_open,
+                          allow_inf=self.allow_inf)
+
+    def describe(self, name: str) -> str:
+        return describe_range(name, low=self.low, high=self.high, low_open=self.low_open, allow_inf=self.allow_inf)
+
+
+#: The allowed ranges of the quantities users give (SI units), by parameter name.
+LIMITS: dict[str, Limit] = {
+    "inertia": Limit(1e-12, 1e3),
+    "viscous_damping": Limit(0.0, 1e3),
+    "coulomb_friction": Limit(0.0, 1e3),
+    "initial_position": Limit(-1e6, 1e6),
+    "initial_velocity": Limit(-1e6, 1e6),
+    "sample_period": Limit(1e-7, 10.0),
+    "kp": Limit(0.0, 1e6),
+    "setpoint": Limit(-1e6, 1e6),
+    "max_effort": Limit(0.0, math.inf, low_open=True, allow_inf=True),
+    "velocity_amplitude": Limit(1e-9, 1e9),
+    "duration": Limit(0.0, 1e6, low_open=True),
+    "theta": Limit(1e-9, 1e4),
+    "sigma_over_x0": Limit(1e-100, 1e100),
+}
 
 
 @dataclass(frozen=True)
@@ -182,8 +257,8 @@ def dimensionless(disk: DiskParameters, control: ControlParameters) -> Dimension
     m, b, fc = disk.inertia, disk.viscous_damping, disk.coulomb_friction
     beta = b / m
     if b > 0:
-        sigma = m * fc / b**2
-        p = m * control.kp / b**2
+        sigma = m * fc / b / b  # not b**2: that raises OverflowError (or underflows to 0) at extreme b
+        p = m * control.kp / b / b
     else:
         sigma = math.inf if fc > 0 else 0.0
         p = math.inf if control.kp > 0 else 0.0

@@ -13,7 +13,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from sdfric_ros.core.parameters import ControlParameters, DiskParameters, InitialState
-from sdfric_ros.core.simulator import n_samples_for
+from sdfric_ros.core.simulator import check_samples
 
 
 def ode_interval(x: float, v: float, u: float, dt: float, disk: DiskParameters, *, rtol: float = 1e-12,
@@ -82,7 +82,7 @@ def simulate_ode(disk: DiskParameters, control: ControlParameters, initial: Init
         ``|u| <= fC`` at a sampling instant.
     """
     tau = control.sample_period
-    n = n_samples_for(duration, tau)
+    n = check_samples(duration, tau)
     ts = np.arange(n) * tau
     xs, vs = np.empty(n), np.empty(n)
     x, v = initial.position, initial.velocity

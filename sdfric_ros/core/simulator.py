@@ -38,10 +38,11 @@ import numpy as np
 
 from sdfric_ros.core.contracts import Outcome
 from sdfric_ros.core.exponential import phi1, phi2
+from sdfric_ros.core.errors import ParameterError
 from sdfric_ros.core.parameters import ControlParameters, DiskParameters, InitialState, check_real
 
 __all__ = ["EventKind", "REVERSAL", "STICK", "SLIP", "Event", "propagate", "SimulationResult", "simulate",
-           "classify_outcome", "n_samples_for"]
+           "classify_outcome", "n_samples_for", "check_samples", "DIVERGED", "MAX_SAMPLES"]
 
 
 class EventKind(StrEnum):
@@ -153,6 +154,7 @@ class SimulationResult:
     u: np.ndarray
     events: list[Event] = field(default_factory=list)
     at_rest: bool = False  # stuck with |u| <= fC at the end: it stays there for ever
+    diverged: bool = False  # |x| or |v| passed DIVERGED: integration stopped there (the arrays end there)
 
     @property
     def n_samples(self) -> int:
@@ -241,7 +243,7 @@ def simulate(disk: DiskParameters, control: ControlParameters, initial: InitialS
     """
     duration = check_real("duration", duration, low=0.0)
     tau = control.sample_period
-    n = n_samples_for(duration, tau)
+    n = check_samples(duration, tau)
     m, b, fc = disk.inertia, disk.viscous_damping, disk.coulomb_friction
     law = control.command
     xs: list[float] = []
@@ -267,11 +269,40 @@ def simulate(disk: DiskParameters, control: ControlParameters, initial: InitialS
             events.append(Event(j * tau, start, x0))
         if kind is not None:
             events.append(Event(j * tau + offset, kind, x_event))
+        if not abs(x) <= DIVERGED or not abs(v) <= DIVERGED:  # also NaN: the run has left the physics
+            n = j + 1
+            t = np.arange(n, dtype=float) * tau
+            return SimulationResult(disk, control, t, np.asarray(xs), np.asarray(vs), np.asarray(us), events,
+                                    False, diverged=True)
     if not at_rest:
         at_rest = bool(vs[-1] == 0.0 and abs(us[-1]) <= fc)
     t = np.arange(n, dtype=float) * tau
     xs, vs, us = (_filled(n, values) for values in (xs, vs, us))
     return SimulationResult(disk, control, t, xs, vs, us, events, at_rest)
+
+
+#: A run whose angle or velocity passes this magnitude has diverged: the simulators stop it (outcome growing)
+#: before the torque overflows to inf and the states to NaN.
+DIVERGED = 1e100
+#: At most this many sampling instants per scalar run (memory: 3 arrays of 8-byte floats; about 20 s).
+MAX_SAMPLES = 10_000_000
+
+
+def check_samples(duration: float, sample_period: float) -> int:
+    """The number of sampling instants of a run, or a ParameterError naming the limit :data:`MAX_SAMPLES`.
+
+    >>> check_samples(5.0, 2e-3)
+    2501
+    >>> check_samples(1.0, 1e-9)  # doctest: +IGNORE_EXCEPTION_DETAIL
+    Traceback (most recent call last):
+    ParameterError: duration = 1 s at sample_period = 1e-09 s is 1e+09 sampling instants: allowed at most ...
+    """
+    n = n_samples_for(duration, sample_period)
+    if n > MAX_SAMPLES:
+        raise ParameterError(f"duration = {duration:g} s at sample_period = {sample_period:g} s is {n:.3g} sampling "
+                             f"instants: allowed at most {MAX_SAMPLES:.0e} per run (shorten the duration or "
+                             "lengthen the sample period)")
+    return n
 
 
 def n_samples_for(duration: float, sample_period: float) -> int:
@@ -301,6 +332,8 @@ def classify_outcome(run: SimulationResult, *, growth_factor: float = 1.02) -> O
     """
     if run.at_rest:
         return Outcome.REST
+    if run.diverged:
+        return Outcome.GROWING
     amplitudes = np.abs([e.x - run.control.setpoint for e in run.events if e.kind in (REVERSAL, STICK)])
     start = abs(float(run.x[0]) - run.control.setpoint)
     if amplitudes.size >= 2:

@@ -29,7 +29,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq
+from scipy.optimize import brentq, minimize_scalar
 
 from sdfric_ros.core.exponential import chi, phi1, phi2, psi
 from sdfric_ros.core.parameters import ControlParameters, DiskParameters, check_real
@@ -270,16 +270,28 @@ def kappa_critical(theta: float, friction_number: float) -> float | None:
         ratio = critical_amplitude_ratio(characteristic(theta, kappa))
         return (kappa / ratio if ratio else 0.0) - friction_number
 
-    # theta = 0 (b = 0, the undamped disk): kappa_ns = 0, rho > 1 for every kappa > 0
+    def root(low: float, high_: float) -> float:
+        return brentq(residual, low, high_, xtol=1e-14 * high_, rtol=1e-15, maxiter=200)
+
+    # the residual is -friction_number at the Neimark-Sacker limit itself (rho = 1): the bracket's left end
+    # (theta = 0, b = 0, the undamped disk: kappa_ns = 0 and rho > 1 for every kappa > 0)
     start = kappa_ns * (1 + 1e-12) if kappa_ns > 0.0 else high * 1e-12
     grid = np.geomspace(start, high * (1 - 1e-12), 97)
-    previous = grid[0]
-    f_prev = residual(previous)
-    for kappa in grid[1:]:
-        f = residual(float(kappa))
+    values = np.empty(grid.size)
+    previous, f_prev = kappa_ns, -friction_number
+    for i, kappa in enumerate(grid.tolist()):
+        values[i] = f = residual(kappa)
         if f_prev < 0.0 <= f:
-            return brentq(residual, previous, float(kappa), xtol=1e-14 * kappa, rtol=1e-15, maxiter=200)
-        previous, f_prev = float(kappa), f
+            return root(previous, kappa)
+        previous, f_prev = kappa, f
+    # no sign change on the grid: a narrow positive bump between two grid points (just before the root
+    # disappears, about theta = 1.85 at sigma/x0 = 1) -- the residual's maximum, found by bounded Brent
+    i = int(np.argmax(values))
+    low, top = float(grid[max(i - 1, 0)]), float(grid[min(i + 1, grid.size - 1)])
+    peak = minimize_scalar(lambda k: -residual(k), bounds=(low, top), method="bounded",
+                           options={"xatol": 1e-15 * top, "maxiter": 500})
+    if -peak.fun >= 0.0 and residual(low) < 0.0:
+        return root(low, float(peak.x))
     return None
 
 

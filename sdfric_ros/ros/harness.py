@@ -222,6 +222,7 @@ class LoopRun:
     stop_seconds: dict[str, float]
     wall_seconds: float  # from sample 0 to the last sample (collector arrival times)
     completed: bool
+    early_exits: dict[str, int] = field(default_factory=dict)  # processes that ended before they were stopped
 
     @property
     def monitor(self) -> dict:
@@ -256,7 +257,11 @@ def run_loop(params_files: Sequence[str | Path], duration: float, *, overrides: 
         # the plant last, once the collector sees the controller's command publisher (so it records
         # every command from the first one)
         node = collector.node
-        collector.spin_until(lambda: node.count_publishers("/effort_controller/commands") >= 1, timeout, procs)
+        if not collector.spin_until(lambda: node.count_publishers("/effort_controller/commands") >= 1, timeout,
+                                    procs):
+            early = {p.name: p.popen.returncode for p in procs if p.popen.poll() is not None}
+            return LoopRun(collector.samples, [], dict(collector.status), {p.name: p.output() for p in procs},
+                           {p.name: p.popen.returncode for p in procs}, {}, 0.0, False, early)
         procs.insert(0, start("plant", node_command("plant", params_files, plant_over, exes.get("plant")), env,
                               log_dir))
         expected: list[int] = []
@@ -271,6 +276,7 @@ def run_loop(params_files: Sequence[str | Path], duration: float, *, overrides: 
                 mon.get("n_samples", -1) >= expected[0]
 
         ok = collector.spin_until(done, timeout, procs)
+        early = {p.name: p.popen.returncode for p in procs if p.popen.poll() is not None}
         arrivals = collector.samples.arrivals
         wall = arrivals[-1] - arrivals[0] if len(arrivals) > 1 else 0.0
         # the monitor first (a recording one finalizes its bag), then the controller (whose shutdown
@@ -279,7 +285,7 @@ def run_loop(params_files: Sequence[str | Path], duration: float, *, overrides: 
                                                       if p.name in ("monitor", "controller") else 2)}
         return LoopRun(collector.samples, collector.commands, dict(collector.status),
                        {p.name: p.output() for p in procs}, {p.name: p.popen.returncode for p in procs}, stop,
-                       wall, ok)
+                       wall, ok, early)
     finally:
         for p in procs:
             if p.popen.poll() is None:

@@ -67,9 +67,6 @@ class ParameterizedNode(Node):
             given = overrides.get(spec.name)
             if given is not None:
                 value = given.value
-                if spec.kind is float and isinstance(value, int) and not isinstance(value, bool):
-                    raise StartupError(f"parameter {spec.name} = {value} has the wrong type (integer): write "
-                                       f"{value}.0; allowed {spec.allowed()}")
                 reason = validate(spec, list(value) if spec.kind is list and value is not None else value)
                 if reason is not None:
                     raise StartupError(f"parameter {reason}")

@@ -28,10 +28,10 @@ from sdfric_ros.bags.interfaces import TOPIC_TYPES
 from sdfric_ros.bags.records import COMPRESSIONS
 from sdfric_ros.core.contracts import TABLE1_VELOCITY_AMPLITUDE
 from sdfric_ros.core.errors import ParameterError
-from sdfric_ros.core.parameters import check_real, describe_range
+from sdfric_ros.core.parameters import LIMITS, Limit, check_double, describe_range, shown
 
 __all__ = ["TIME_MODES", "Spec", "SPECS", "PLANT", "CONTROLLER", "MONITOR", "RECORDING", "RECORDER",
-           "DEFAULT_RECORD_TOPICS", "specs_for", "validate", "node_names"]
+           "DEFAULT_RECORD_TOPICS", "NODES", "specs_for", "validate", "node_names", "check_params_file"]
 
 TIME_MODES = ("sim", "realtime")
 #: The topics a recording monitor records by default.
@@ -70,24 +70,27 @@ class Spec:
                               allow_inf=self.allow_inf)
 
 
-def _f(name: str, default: float, description: str, low: float | None, high: float | None, **kw) -> Spec:
+def _f(name: str, default: float, description: str, low: float | None = None, high: float | None = None,
+       **kw) -> Spec:
+    """A double parameter; a physical quantity takes its range from :data:`sdfric_ros.core.parameters.LIMITS`."""
+    limit = LIMITS.get(name)
+    if limit is not None:
+        low, high, kw = limit.low, limit.high, {**kw, "low_open": limit.low_open, "allow_inf": limit.allow_inf}
     return Spec(name, float, float(default), description, low, high, **kw)
 
 
 _ALL = [
     # the disk (plant integrates it; monitor computes the theory from it)
-    _f("inertia", 7.58e-5, "disk inertia m [kg m^2]", 0.0, 1e3, low_open=True),
-    _f("viscous_damping", 1e-4, "viscous damping b [N m s]", 0.0, 1e3),
-    _f("coulomb_friction", 1.05e-2, "Coulomb friction torque fC [N m]", 0.0, 1e3),
-    _f("initial_position", 0.4, "initial angle x0 [rad] (also the start after ~/reset)", -1e6, 1e6),
-    _f("initial_velocity", 0.0, "initial angular velocity v0 [rad/s]", -1e6, 1e6),
+    _f("inertia", 7.58e-5, "disk inertia m [kg m^2]"),
+    _f("viscous_damping", 1e-4, "viscous damping b [N m s]"),
+    _f("coulomb_friction", 1.05e-2, "Coulomb friction torque fC [N m]"),
+    _f("initial_position", 0.4, "initial angle x0 [rad] (also the start after ~/reset)"),
+    _f("initial_velocity", 0.0, "initial angular velocity v0 [rad/s]"),
     # the controller
-    _f("sample_period", 2e-3, "sampling period tau [s] (sim mode: the lockstep step)", 0.0, 10.0,
-       low_open=True, read_only=True),
-    _f("kp", 0.5, "proportional gain kp [N m/rad]", 0.0, 1e6),
-    _f("setpoint", 0.0, "desired angle x_d [rad]", -1e6, 1e6),
-    _f("max_effort", math.inf, "torque clamp |u| <= max_effort [N m] (.inf: none)", 0.0, math.inf,
-       low_open=True, allow_inf=True),
+    _f("sample_period", 2e-3, "sampling period tau [s] (sim mode: the lockstep step)", read_only=True),
+    _f("kp", 0.5, "proportional gain kp [N m/rad]"),
+    _f("setpoint", 0.0, "desired angle x_d [rad]"),
+    _f("max_effort", math.inf, "torque clamp |u| <= max_effort [N m] (.inf: none)"),
     # common
     Spec("joint_name", str, "disk_joint", "joint to drive / observe in a multi-joint JointState",
          read_only=True),
@@ -116,7 +119,7 @@ _ALL = [
        0.0, 60.0, low_open=True, read_only=True),
     # monitor only
     _f("velocity_amplitude", TABLE1_VELOCITY_AMPLITUDE,
-       "describing-function velocity amplitude V [rad/s] (Table 1)", 0.0, 1e9, low_open=True),
+       "describing-function velocity amplitude V [rad/s] (Table 1)"),
     _f("hysteresis", 1e-6, "envelope estimator: reversal hysteresis [rad] (above the sensor noise)", 0.0, 1e3,
        read_only=True),
     _f("rest_time", 0.05, "envelope estimator: standstill this long counts as rest [s]", 0.0, 1e6, low_open=True,
@@ -155,32 +158,29 @@ def specs_for(names: Iterable[str]) -> list[Spec]:
 def validate(spec: Spec, value: object) -> str | None:
     """None if ``value`` is allowed for ``spec``, else a one-line reason naming it and the range."""
     if spec.kind is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            return f"{spec.name} = {value!r} has the wrong type: expected a floating-point number; " \
-                   f"allowed {spec.allowed()}"
-        try:
-            check_real(spec.name, value, low=spec.low, high=spec.high, low_open=spec.low_open,
-                       allow_inf=spec.allow_inf)
+        try:  # the CLI's config loader applies the same rule to the same files (core.parameters)
+            check_double(spec.name, value, Limit(spec.low, spec.high, spec.low_open, spec.allow_inf))
         except ParameterError as exc:
             return str(exc)
         return None
     if spec.kind is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            return f"{spec.name} = {value!r} has the wrong type: expected an integer; allowed {spec.allowed()}"
+            return f"{spec.name} = {shown(value)} has the wrong type: expected an integer; allowed {spec.allowed()}"
         if not spec.low <= value <= spec.high:
             return f"{spec.name} = {value} is out of range: allowed {spec.allowed()}"
         return None
     if spec.kind is bool:
         return None if isinstance(value, bool) else \
-            f"{spec.name} = {value!r} has the wrong type: expected a boolean; allowed {spec.allowed()}"
+            f"{spec.name} = {shown(value)} has the wrong type: expected a boolean; allowed {spec.allowed()}"
     if spec.kind is list:
         if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) and v.strip() for v in value):
-            return f"{spec.name} = {value!r} has the wrong type: expected a list of strings; allowed {spec.allowed()}"
+            return f"{spec.name} = {shown(value)} has the wrong type: expected a list of strings; allowed " \
+                   f"{spec.allowed()}"
         return None
     if not isinstance(value, str):
-        return f"{spec.name} = {value!r} has the wrong type: expected a string; allowed {spec.allowed()}"
+        return f"{spec.name} = {shown(value)} has the wrong type: expected a string; allowed {spec.allowed()}"
     if spec.choices is not None and value not in spec.choices:
-        return f"{spec.name} = {value!r} is not allowed: allowed {spec.allowed()}"
+        return f"{spec.name} = {shown(value)} is not allowed: allowed {spec.allowed()}"
     if not value.strip() and not spec.empty_ok:
         return f"{spec.name} is empty: allowed {spec.allowed()}"
     return None
@@ -193,3 +193,36 @@ def node_names(text: str) -> list[str]:
     (['/controller', '/ns/monitor'], [])
     """
     return ["/" + n.strip().lstrip("/") for n in text.split(",") if n.strip()]
+
+
+NODES = {"plant": PLANT, "controller": CONTROLLER, "monitor": MONITOR}
+
+
+def check_params_file(path: str, nodes: dict[str, tuple[str, ...]] = NODES) -> None:
+    """The values a params file gives each node, validated as the node will (before any node starts).
+
+    Parameters
+    ----------
+    path : str
+        A ROS 2 params file.
+    nodes : dict
+        Node name -> the parameters it declares (default: plant, controller, monitor).
+
+    Raises
+    ------
+    ConfigError
+        The file cannot be read the way rcl reads it.
+    ParameterError
+        The first value a node would refuse, named with the node, as the node would say it.
+    """
+    from sdfric_ros.core.config import read_ros_params_file
+    sections = read_ros_params_file(path)
+    for node, names in nodes.items():
+        given: dict = {}
+        for pattern in ("/**", f"/{node}", node):  # rcl: the wildcard first, the node's own section after
+            given.update(sections.get(pattern, {}))
+        for name in names:
+            if name in given:
+                reason = validate(SPECS[name], given[name])
+                if reason is not None:
+                    raise ParameterError(f"params file {path!r}: {node}: parameter {reason}")
