@@ -39,3 +39,6 @@
     compression: zstd         # MCAP chunk compression: zstd | none
     chunk_size: 1048576       # uncompressed bytes per chunk
     flush_period: 1.0         # [s] at most this much is lost on SIGKILL
+    max_bag_size: 0           # split into a new file at this many bytes (0: never; else >= 86016)
+    max_bag_duration: 0.0     # split into a new file after this long [s] (0: never)
+    max_cache_size: 104857600 # bytes waiting for the disk; beyond, messages are dropped and counted

@@ -39,7 +39,10 @@ def _analyze_json(bag: Path) -> dict:
 
 def test_recorded_lockstep_equals_simulation_and_analyze_equals_monitor(tmp_path):
     bag_dir = tmp_path / "bags"
-    run = harness.run_loop([CONFIG / "point_A.yaml"], 2.0, overrides={"record": True, "bag_dir": str(bag_dir)},
+    # recorded the rosbag2 way, split into files of at least 86016 bytes
+    split = {"record": True, "bag_dir": str(bag_dir), "compression": "none", "chunk_size": 16384,
+             "max_bag_size": 86016}
+    run = harness.run_loop([CONFIG / "point_A.yaml"], 2.0, overrides=split,
                            log_dir=tmp_path / "logs")
     assert run.completed, run.outputs
     assert run.returncodes["monitor"] == 0  # SIGTERM: clean exit, bag finalized
@@ -61,8 +64,10 @@ def test_recorded_lockstep_equals_simulation_and_analyze_equals_monitor(tmp_path
     last = decode_diagnostic_array(contents.messages["/diagnostics"][-1][1])
     (final,) = [st for st in last if st["name"] == "monitor: disk_joint"]
     assert int(final["values"]["bag_messages_received"]) == sum(counts.values()) - 1
-    # metadata.yaml counts match the MCAP
+    # metadata.yaml counts match the MCAP files, which are several
     meta = contents.metadata
+    assert len(meta["files"]) == len(contents.files) >= 2
+    assert sum(f["message_count"] for f in meta["files"]) == meta["message_count"]
     assert meta["message_count"] == sum(counts.values())
     assert {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]} == counts
     # sdfric analyze reads the loop parameters from the recorded diagnostics and gives the monitor's verdict

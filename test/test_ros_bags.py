@@ -111,7 +111,8 @@ def test_replay_publishes_every_message_and_a_subscriber_gets_the_analyze_verdic
     cfg = load_config()
     pt = cfg.point("A")
     run = simulate(cfg.disk, cfg.control(pt), cfg.initial, cfg.duration)
-    bag = write_trajectory_bag(tmp_path, run.t, run.x, run.v, run.u, name="a",
+    bag = write_trajectory_bag(tmp_path, run.t, run.x, run.v, run.u, name="a", compression="none",
+                               chunk_size=8192, max_bag_size=86016,  # a split bag, replayed as one
                                parameters={"kp": pt.kp, "sample_period": pt.sample_period})
     env = ros_env(domain)
     sub = subprocess.Popen([sys.executable, "-c", SUBSCRIBER, str(run.n_samples)], env=env, stdout=subprocess.PIPE,
@@ -129,6 +130,7 @@ def test_replay_publishes_every_message_and_a_subscriber_gets_the_analyze_verdic
             sub.kill()
             sub.wait()
     got = json.loads(out.strip().splitlines()[-1])
+    assert len(read_bag(bag).files) >= 3
     assert got["count"] == run.n_samples
     assert got["stamps"] == [int(round(t * 1e9)) for t in run.t.tolist()]
     assert got["clocks"] > 0 and got["clock_monotonic"]

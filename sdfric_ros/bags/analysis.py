@@ -40,6 +40,7 @@ import numpy as np
 from sdfric_ros.bags.cdr import JointSeries, decode_diagnostic_array, joint_names, joint_series
 from sdfric_ros.bags.interfaces import DIAGNOSTIC_ARRAY, JOINT_STATE
 from sdfric_ros.bags.reader import BagContents, read_bag
+from sdfric_ros.bags.writer import MESSAGES_LOST
 from sdfric_ros.core.config import load_config
 from sdfric_ros.core.contracts import DECIDED_ENVELOPES, TABLE1_VELOCITY_AMPLITUDE
 from sdfric_ros.core.diagnostics import LOOP_PARAMETERS, TEXT_PARAMETERS, from_text, parameter_key
@@ -94,6 +95,8 @@ class AnalyzeResult(TypedDict):
     parameters: dict
     theory: dict | None
     agrees: bool | None
+    files: int
+    messages_lost: int
 
 
 def sampling_statistics(t: np.ndarray) -> SamplingStatistics:
@@ -246,6 +249,8 @@ class BagAnalysis:
     theory: dict | None = None
     agrees: bool | None = None
     series: JointSeries | None = None
+    files: int = 1  #: MCAP files of the bag (a split recording has several)
+    messages_lost: int = 0  #: messages the recorder dropped because its cache was full (metadata.yaml)
 
     @property
     def kp(self) -> float | None:
@@ -264,7 +269,8 @@ class BagAnalysis:
                 "t_rest": finite_or_none(e.t_rest), "x_rest": finite_or_none(e.x_rest),
                 "n_amplitudes": len(e.amplitudes), "setpoint": self.setpoint, "sampling": self.sampling,
                 "parameters_source": self.parameters_source, "parameters": self.parameters,
-                "theory": self.theory, "agrees": self.agrees}
+                "theory": self.theory, "agrees": self.agrees, "files": self.files,
+                "messages_lost": self.messages_lost}
 
 
 def analyze_bag(path: str | Path, *, topic: str | None = None, joint: str | None = None,
@@ -316,4 +322,15 @@ def analyze_bag(path: str | Path, *, topic: str | None = None, joint: str | None
     sampling = sampling_statistics(series.t)
     theory, agrees = theory_of(params, estimate, float(series.x[0]), setpoint, sampling["dt_mean"])
     return BagAnalysis(str(bag.path), name, joint, len(messages), bag.truncated, bag.truncation, estimate,
-                       sampling, setpoint, dict(params), source, theory, agrees, series)
+                       sampling, setpoint, dict(params), source, theory, agrees, series, len(bag.files),
+                       messages_lost(bag))
+
+
+def messages_lost(bag: BagContents) -> int:
+    """The messages the recorder dropped because its cache was full (``custom_data`` of metadata.yaml)."""
+    import json
+    text = ((bag.metadata or {}).get("custom_data") or {}).get(MESSAGES_LOST)
+    try:
+        return int(sum(json.loads(text).values())) if text else 0
+    except (ValueError, TypeError, AttributeError):
+        return 0

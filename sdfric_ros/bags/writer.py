@@ -38,6 +38,7 @@ Examples
 from __future__ import annotations
 
 import datetime as _dt
+import json
 import math
 import os
 import queue
@@ -46,7 +47,7 @@ import time
 from dataclasses import dataclass
 from enum import Enum
 from pathlib import Path
-from typing import Callable, NamedTuple, Sequence
+from typing import BinaryIO, Callable, NamedTuple, Sequence
 
 import yaml
 
@@ -58,7 +59,8 @@ from sdfric_ros.bags.records import COMPRESSIONS, McapFile
 from sdfric_ros.core.diagnostics import to_text
 from sdfric_ros.core.errors import BagError, BagWriteError
 
-__all__ = ["BagWriter", "new_bag_dir", "write_trajectory_bag"]
+__all__ = ["BagWriter", "new_bag_dir", "write_trajectory_bag", "MIN_SPLIT_SIZE", "DEFAULT_CACHE_SIZE",
+           "MESSAGES_LOST"]
 
 
 def new_bag_dir(parent: Path, name: str | None) -> Path:
@@ -123,6 +125,95 @@ class _Control(Enum):
 _Item = _NewTopic | _Message | _Control
 
 
+#: rosbag2's smallest split size [bytes] (``--max-bag-size``).
+MIN_SPLIT_SIZE = 86016
+#: rosbag2's default cache [bytes] (``--max-cache-size``).
+DEFAULT_CACHE_SIZE = 100 * 1024 * 1024
+
+
+class _Files:
+    """The MCAP files of one bag (on the writer thread): the open one, the closed ones, splitting.
+
+    Every file is a complete MCAP (header, schemas, channels, chunks, summary); a split closes the
+    open file and starts ``<bag>_<k+1>.mcap`` with the schemas and channels written again, as
+    rosbag2 does.
+    """
+
+    def __init__(self, bag: Path, compression: str, chunk_size: int, max_size: int, max_duration_ns: int,
+                 first: BinaryIO, metadata_yaml: Callable[[], str]) -> None:
+        self.bag, self.compression, self.chunk_size = bag, compression, chunk_size
+        self.max_size, self.max_duration_ns = max_size, max_duration_ns
+        self.metadata_yaml = metadata_yaml  # the YAML of each file's rosbag2 metadata record, at its close
+        self.closed: list[FileRecord] = []
+        self.closed_counts: dict[int, int] = {}  # channel id -> messages in the closed files
+        self.channels: dict[int, _Channel] = {}  # what every new file needs again
+        self.definitions: dict[int, str] = {}  # schema id -> text
+        self._open(first, 0)
+
+    def _open(self, fh: BinaryIO, k: int) -> None:
+        self.fh, self.name = fh, f"{self.bag.name}_{k}.mcap"
+        self.file = McapFile(fh, self.compression, self.chunk_size, _library())
+        self.first_time: int | None = None  # of the open file
+        written: set[int] = set()
+        for ch in self.channels.values():
+            if ch.schema_id not in written:
+                self.file.add_schema(ch.schema_id, ch.msgtype, self.definitions[ch.schema_id])
+                written.add(ch.schema_id)
+            self.file.add_channel(ch.id, ch.schema_id, ch.topic, qos_yaml(ch.qos), ch.type_hash)
+
+    def add_topic(self, ch: _Channel, definition: str | None) -> None:
+        if definition is not None:
+            self.definitions[ch.schema_id] = definition
+            self.file.add_schema(ch.schema_id, ch.msgtype, definition)
+        self.channels[ch.id] = ch
+        self.file.add_channel(ch.id, ch.schema_id, ch.topic, qos_yaml(ch.qos), ch.type_hash)
+
+    def add_message(self, m: "_Message") -> bool:
+        """Write one message (after a split if rosbag2's rule says so); True if the bag was split."""
+        split = self.first_time is not None and self._should_split(m.log_time)
+        if split:
+            self.split()
+        if self.first_time is None:
+            self.first_time = m.log_time
+        self.file.add_message(m.channel_id, m.log_time, m.publish_time, m.data)
+        return split
+
+    def _should_split(self, log_time: int) -> bool:
+        """rosbag2's rule, whichever comes first: the file reached max_bag_size, or spans max_bag_duration."""
+        if self.max_size and self.file.pos + self.file.pending_bytes >= self.max_size:
+            return True
+        return bool(self.max_duration_ns) and log_time - self.first_time > self.max_duration_ns
+
+    def split(self) -> None:
+        self.close()
+        self._open(open(self.bag / f"{self.bag.name}_{len(self.closed)}.mcap", "xb"), len(self.closed))
+
+    def close(self) -> None:
+        """Close the open file with its summary; it joins :attr:`closed`."""
+        self.file.finish_chunk()
+        self.closed.append(self.current())
+        for cid, k in self.file.counts.items():
+            self.closed_counts[cid] = self.closed_counts.get(cid, 0) + k
+        self.file.close(self.metadata_yaml())
+        self.fh.close()
+
+    def current(self) -> FileRecord:
+        f = self.file
+        return FileRecord(self.name, f.t_start or 0, f.t_end, f.n_messages)
+
+    def records(self, closed: bool) -> list[FileRecord]:
+        """Every file: the closed ones, and the open one unless the bag is closed."""
+        return list(self.closed) if closed else [*self.closed, self.current()]
+
+    def counts(self, closed: bool) -> dict[int, int]:
+        """Messages per channel on disk in every file of the bag."""
+        total = dict(self.closed_counts)
+        if not closed:
+            for cid, k in self.file.counts.items():
+                total[cid] = total.get(cid, 0) + k
+        return total
+
+
 class BagWriter:
     """Record serialized (CDR) messages into a new rosbag2 MCAP bag under ``bag_dir``.
 
@@ -140,6 +231,14 @@ class BagWriter:
     flush_period : float
         The open chunk is written and flushed at least this often [s]; after a SIGKILL at most
         this much data is lost.
+    max_bag_size : int
+        Split into a new file once the open one reached this many bytes (0: never; else at least
+        :data:`MIN_SPLIT_SIZE`, rosbag2's rule).
+    max_bag_duration : float
+        Split once the open file spans more than this much receive time [s] (0: never).
+    max_cache_size : int
+        At most this many message bytes wait for the writer thread; beyond, a message is dropped
+        and counted in :attr:`messages_lost` (a slow disk never grows memory without bound).
     on_error : callable, optional
         Called once, from the writer thread, with the :class:`BagWriteError` when writing fails
         (disk full...); later writes are dropped and counted in :attr:`dropped`.
@@ -155,38 +254,47 @@ class BagWriter:
     """
 
     def __init__(self, bag_dir: str | os.PathLike, *, name: str | None = None, compression: str = "zstd",
-                 chunk_size: int = 1024 * 1024, flush_period: float = 1.0,
+                 chunk_size: int = 1024 * 1024, flush_period: float = 1.0, max_bag_size: int = 0,
+                 max_bag_duration: float = 0.0, max_cache_size: int = DEFAULT_CACHE_SIZE,
                  on_error: Callable[[BagWriteError], None] | None = None) -> None:
-        if compression not in COMPRESSIONS:
-            raise BagError(f"compression = {compression!r} is not allowed: allowed {', '.join(COMPRESSIONS)}")
-        if not (isinstance(chunk_size, int) and chunk_size > 0):
-            raise BagError(f"chunk_size = {chunk_size!r} must be a positive integer [bytes]")
-        if not (isinstance(flush_period, (int, float)) and math.isfinite(flush_period) and flush_period > 0):
-            raise BagError(f"flush_period = {flush_period!r} must be a positive number of seconds")
+        _check_settings(compression, chunk_size, flush_period, max_bag_size, max_bag_duration, max_cache_size)
         parent = Path(bag_dir)
         if parent.exists() and not parent.is_dir():
             raise BagError(f"bag_dir {str(parent)!r} cannot be written: it is a file, not a directory")
         try:
             parent.mkdir(parents=True, exist_ok=True)
             self.path: Path = new_bag_dir(parent, name)
-            self.mcap_path: Path = self.path / f"{self.path.name}_0.mcap"
-            self._fh = open(self.mcap_path, "xb")
+            fh = open(self.path / f"{self.path.name}_0.mcap", "xb")
         except OSError as exc:
             raise BagError(f"bag_dir {str(parent)!r} cannot be written: {exc.strerror or exc}") from None
         self.compression = compression
         self.chunk_size = chunk_size
         self.flush_period = float(flush_period)
+        self.max_cache_size = int(max_cache_size)
         self.on_error = on_error
         self.error: BagWriteError | None = None
-        self.dropped = 0
+        self.dropped = 0  #: writes refused after a failure or close
+        self.messages_lost: dict[str, int] = {}  #: per topic: dropped because the cache was full
+        self._cached = 0  # message bytes queued, not yet taken by the writer thread
         self._channels: dict[str, _Channel] = {}
         self._schemas: dict[str, int] = {}
         self._lock = threading.Lock()
         self._queue: queue.SimpleQueue[_Item] = queue.SimpleQueue()
         self._closed = False
-        self._file = McapFile(self._fh, compression, chunk_size, _library())
+        self._files = _Files(self.path, compression, chunk_size, int(max_bag_size),
+                             int(round(float(max_bag_duration) * 1e9)), fh, self._record_metadata)
         self._thread = threading.Thread(target=self._run, name=f"bag-writer:{self.path.name}", daemon=True)
         self._thread.start()
+
+    @property
+    def mcap_path(self) -> Path:
+        """The first MCAP file of the bag (``<bag>_0.mcap``)."""
+        return self.path / f"{self.path.name}_0.mcap"
+
+    @property
+    def mcap_paths(self) -> list[Path]:
+        """Every MCAP file of the bag so far, in order."""
+        return [self.path / r.path for r in self._files.records(closed=False)]
 
     # -- public API -----------------------------------------------------------------------------------
     def add_topic(self, topic: str, msgtype: str, qos: Sequence[QosProfile] = (RELIABLE,), *,
@@ -207,13 +315,23 @@ class BagWriter:
             self._queue.put(_NewTopic(ch, text if new_schema else None))
 
     def write(self, topic: str, data: bytes, log_time: int, publish_time: int | None = None) -> bool:
-        """Enqueue one serialized message (times in ns); False if the writer has failed or closed."""
+        """Enqueue one serialized message (times in ns).
+
+        Returns False -- the message is not recorded -- if the writer has failed or closed (counted in
+        :attr:`dropped`) or the cache is full (counted per topic in :attr:`messages_lost`).
+        """
         if self.error is not None or self._closed:
             self.dropped += 1
             return False
         ch = self._channels.get(topic)
         if ch is None:
             raise BagError(f"topic {topic!r} was not added to the bag (add_topic first)")
+        size = len(data)
+        with self._lock:
+            if self._cached + size > self.max_cache_size:
+                self.messages_lost[topic] = self.messages_lost.get(topic, 0) + 1
+                return False
+            self._cached += size
         self._queue.put(_Message(ch.id, log_time, log_time if publish_time is None else publish_time, data))
         return True
 
@@ -233,6 +351,11 @@ class BagWriter:
         """Messages per topic written to disk so far (flushed chunks)."""
         return {t: c.count for t, c in self._channels.items()}
 
+    @property
+    def cached_bytes(self) -> int:
+        """Message bytes waiting for the writer thread."""
+        return self._cached
+
     def __enter__(self) -> "BagWriter":
         return self
 
@@ -241,7 +364,6 @@ class BagWriter:
 
     # -- writer thread ---------------------------------------------------------------------------------
     def _run(self) -> None:
-        by_id: dict[int, _Channel] = {}
         deadline = time.monotonic() + self.flush_period
         try:
             while True:
@@ -251,27 +373,26 @@ class BagWriter:
                     item = _Control.FLUSH
                 if item is _Control.STOP:
                     break
-                self._handle(item, by_id)
+                self._handle(item)
                 if item is _Control.FLUSH or time.monotonic() >= deadline:
-                    self._flush_to_disk(by_id)
+                    self._flush_to_disk()
                     deadline = time.monotonic() + self.flush_period
-            self._drain(by_id)
-            self._finish(by_id)
+            self._drain()
+            self._finish()
         except Exception as exc:  # noqa: BLE001 -- any failure is reported, never raised into the caller
             self._fail(exc)
 
-    def _handle(self, item: _Item, by_id: dict[int, _Channel]) -> None:
-        f = self._file
+    def _handle(self, item: _Item) -> None:
         if isinstance(item, _Message):
-            f.add_message(item.channel_id, item.log_time, item.publish_time, item.data)
+            split = self._files.add_message(item)
+            with self._lock:
+                self._cached -= len(item.data)
+            if split:  # metadata.yaml lists the new file from now on
+                write_metadata(self.path, self._metadata_info(closed=False))
         elif isinstance(item, _NewTopic):
-            ch = item.channel
-            by_id[ch.id] = ch
-            if item.definition is not None:
-                f.add_schema(ch.schema_id, ch.msgtype, item.definition)
-            f.add_channel(ch.id, ch.schema_id, ch.topic, qos_yaml(ch.qos), ch.type_hash)
+            self._files.add_topic(item.channel, item.definition)
 
-    def _drain(self, by_id: dict[int, _Channel]) -> None:
+    def _drain(self) -> None:
         """Write what was queued before close()."""
         while True:
             try:
@@ -279,28 +400,32 @@ class BagWriter:
             except queue.Empty:
                 return
             if not isinstance(item, _Control):
-                self._handle(item, by_id)
+                self._handle(item)
 
-    def _finish(self, by_id: dict[int, _Channel]) -> None:
-        self._file.finish_chunk()
-        self._sync_counts(by_id)
-        info = self._metadata_info()
-        self._file.close(yaml.safe_dump(info, sort_keys=False))
-        self._fh.close()
-        write_metadata(self.path, info)
+    def _finish(self) -> None:
+        self._files.close()
+        write_metadata(self.path, self._metadata_info(closed=True))
 
-    def _sync_counts(self, by_id: dict[int, _Channel]) -> None:
-        for cid, k in self._file.counts.items():
-            if cid in by_id:
-                by_id[cid].count = k
+    def _record_metadata(self) -> str:
+        """The ``rosbag2`` metadata record of a file being closed: the bag as far as it is known then."""
+        f = self._files
+        closed = [*f.closed]  # the file being closed is already among them
+        counts = f.counts(closed=True)
+        return yaml.safe_dump(self._info(closed, counts), sort_keys=False)
 
-    def _flush_to_disk(self, by_id: dict[int, _Channel]) -> None:
-        before = self._file.n_messages
-        self._file.finish_chunk()
-        self._fh.flush()
-        if self._file.n_messages != before or not (self.path / "metadata.yaml").exists():
-            self._sync_counts(by_id)
-            write_metadata(self.path, self._metadata_info())
+    def _sync_counts(self, closed: bool) -> dict[int, int]:
+        counts = self._files.counts(closed)
+        for ch in self._channels.values():
+            ch.count = counts.get(ch.id, 0)
+        return counts
+
+    def _flush_to_disk(self) -> None:
+        f = self._files.file
+        before = f.n_messages
+        f.finish_chunk()
+        self._files.fh.flush()
+        if f.n_messages != before or not (self.path / "metadata.yaml").exists():
+            write_metadata(self.path, self._metadata_info(closed=False))
 
     def _fail(self, exc: BaseException) -> None:
         reason = getattr(exc, "strerror", None) or str(exc) or type(exc).__name__
@@ -308,7 +433,7 @@ class BagWriter:
             f"bag {str(self.path)!r} cannot be written: {reason}")
         self.error = err
         try:
-            self._fh.close()
+            self._files.fh.close()
         except OSError:
             pass
         if self.on_error is not None:
@@ -317,11 +442,41 @@ class BagWriter:
             except Exception:  # noqa: BLE001 -- the callback's own failure must not kill the thread silently
                 pass
 
-    def _metadata_info(self) -> BagInfo:
-        f = self._file
-        topics = [TopicRecord(ch.topic, ch.msgtype, ch.qos, ch.type_hash, ch.count) for ch in self._channels.values()]
-        files = [FileRecord(self.mcap_path.name, f.t_start or 0, f.t_end, f.n_messages)]
-        return bag_info(topics, files)
+    def _metadata_info(self, closed: bool) -> BagInfo:
+        """metadata.yaml: every file (the open one too unless ``closed``) and the counts on disk."""
+        return self._info(self._files.records(closed), self._sync_counts(closed))
+
+    def _info(self, files: list[FileRecord], counts: dict[int, int]) -> BagInfo:
+        topics = [TopicRecord(ch.topic, ch.msgtype, ch.qos, ch.type_hash, counts.get(ch.id, 0))
+                  for ch in self._channels.values()]
+        info = bag_info(topics, files)
+        lost = dict(self.messages_lost)
+        if lost:
+            info["custom_data"] = {MESSAGES_LOST: json.dumps(lost, sort_keys=True)}
+        return info
+
+
+#: ``custom_data`` key of metadata.yaml: the messages dropped because the cache was full, per topic (JSON).
+MESSAGES_LOST = "sdfric_ros.messages_lost"
+
+
+def _check_settings(compression: str, chunk_size: int, flush_period: float, max_bag_size: int,
+                    max_bag_duration: float, max_cache_size: int) -> None:
+    if compression not in COMPRESSIONS:
+        raise BagError(f"compression = {compression!r} is not allowed: allowed {', '.join(COMPRESSIONS)}")
+    if not (isinstance(chunk_size, int) and chunk_size > 0):
+        raise BagError(f"chunk_size = {chunk_size!r} must be a positive integer [bytes]")
+    if not (isinstance(flush_period, (int, float)) and math.isfinite(flush_period) and flush_period > 0):
+        raise BagError(f"flush_period = {flush_period!r} must be a positive number of seconds")
+    if not (isinstance(max_bag_size, int) and (max_bag_size == 0 or max_bag_size >= MIN_SPLIT_SIZE)):
+        raise BagError(f"max_bag_size = {max_bag_size!r} is not allowed: allowed 0 (no splitting) or an integer "
+                       f">= {MIN_SPLIT_SIZE} [bytes]")
+    if not (isinstance(max_bag_duration, (int, float)) and math.isfinite(max_bag_duration)
+            and max_bag_duration >= 0):
+        raise BagError(f"max_bag_duration = {max_bag_duration!r} is not allowed: allowed 0 (no splitting) or a "
+                       "positive number of seconds")
+    if not (isinstance(max_cache_size, int) and max_cache_size >= 1):
+        raise BagError(f"max_cache_size = {max_cache_size!r} must be a positive integer [bytes]")
 
 
 def _library() -> str:
@@ -335,7 +490,8 @@ def _library() -> str:
 def write_trajectory_bag(bag_dir: str | os.PathLike, t: Sequence[float], x: Sequence[float],
                          v: Sequence[float], u: Sequence[float] | None = None, *, joint: str = "disk_joint",
                          parameters: dict[str, object] | None = None, compression: str = "zstd",
-                         name: str | None = None, t0_ns: int = 0, chunk_size: int = 1024 * 1024) -> Path:
+                         name: str | None = None, t0_ns: int = 0, chunk_size: int = 1024 * 1024,
+                         max_bag_size: int = 0, max_bag_duration: float = 0.0) -> Path:
     """Write a sampled trajectory as a bag: what a recording of the plant looks like (tests, demos, benchmarks).
 
     Parameters
@@ -350,7 +506,7 @@ def write_trajectory_bag(bag_dir: str | os.PathLike, t: Sequence[float], x: Sequ
         The joint's name.
     parameters : dict, optional
         Loop parameters written as one /diagnostics status first (``sdfric analyze`` reads them).
-    compression, name, chunk_size
+    compression, name, chunk_size, max_bag_size, max_bag_duration
         As :class:`BagWriter`.
     t0_ns : int
         Receive time of the first message [ns]; each message is received at ``t0_ns + t``.
@@ -367,7 +523,8 @@ def write_trajectory_bag(bag_dir: str | os.PathLike, t: Sequence[float], x: Sequ
     BagWriteError
         Writing failed on the way (disk full).
     """
-    with BagWriter(bag_dir, compression=compression, name=name, chunk_size=chunk_size) as w:
+    with BagWriter(bag_dir, compression=compression, name=name, chunk_size=chunk_size, max_bag_size=max_bag_size,
+                   max_bag_duration=max_bag_duration) as w:
         w.add_topic("/joint_states", JOINT_STATE)
         if parameters:
             w.add_topic("/diagnostics", DIAGNOSTIC_ARRAY)

@@ -22,6 +22,10 @@ def format_report(a: BagAnalysis) -> str:
     s = a.sampling
     lines = [f"bag {a.path}: topic {a.topic}, joint {a.joint}, {a.n_messages} messages"
              + (f", {a.series.skipped} skipped" if a.series is not None and a.series.skipped else "")]
+    if a.files > 1:
+        lines.append(f"split bag: {a.files} MCAP files read as one")
+    if a.messages_lost:
+        lines.append(f"WARNING: the recorder lost {a.messages_lost} messages (its cache was full: a slow disk)")
     if a.truncated:
         lines.append(f"TRUNCATED: analysed the readable part ({a.truncation})")
     if s["non_increasing"] * 2 > s["n_samples"]:

@@ -26,6 +26,7 @@ from typing import Iterable
 
 from sdfric_ros.bags.interfaces import TOPIC_TYPES
 from sdfric_ros.bags.records import COMPRESSIONS
+from sdfric_ros.bags.writer import DEFAULT_CACHE_SIZE, MIN_SPLIT_SIZE
 from sdfric_ros.core.contracts import TABLE1_VELOCITY_AMPLITUDE
 from sdfric_ros.core.errors import ParameterError
 from sdfric_ros.core.parameters import LIMITS, Limit, check_double, describe_range, shown
@@ -135,10 +136,17 @@ _ALL = [
          read_only=True),
     _f("flush_period", 1.0, "the open chunk is written at least this often [s]; at most this much is lost on "
        "SIGKILL", 0.01, 3600.0, read_only=True),
+    Spec("max_bag_size", int, 0, "split the bag into a new file once the open one reached this many bytes "
+         f"(0: never; rosbag2's minimum {MIN_SPLIT_SIZE})", low=0, high=1 << 50, read_only=True),
+    _f("max_bag_duration", 0.0, "split the bag into a new file once the open one spans this long [s] "
+       "(0: never)", 0.0, 1e9, read_only=True),
+    Spec("max_cache_size", int, DEFAULT_CACHE_SIZE, "at most this many message bytes wait for the disk; more "
+         "are dropped and counted (messages_lost)", low=1024, high=1 << 40, read_only=True),
 ]
 SPECS: dict[str, Spec] = {s.name: s for s in _ALL}
 
-RECORDER = ("bag_dir", "record_topics", "compression", "chunk_size", "flush_period")
+RECORDER = ("bag_dir", "record_topics", "compression", "chunk_size", "flush_period", "max_bag_size",
+            "max_bag_duration", "max_cache_size")
 RECORDING = ("record", *RECORDER)
 PLANT = ("inertia", "viscous_damping", "coulomb_friction", "initial_position", "initial_velocity",
          "joint_name", "time_mode", "sample_period", "publish_period", "command_timeout", "sim_duration",
@@ -168,6 +176,8 @@ def validate(spec: Spec, value: object) -> str | None:
             return f"{spec.name} = {shown(value)} has the wrong type: expected an integer; allowed {spec.allowed()}"
         if not spec.low <= value <= spec.high:
             return f"{spec.name} = {value} is out of range: allowed {spec.allowed()}"
+        if spec.name == "max_bag_size" and 0 < value < MIN_SPLIT_SIZE:
+            return f"max_bag_size = {value} is below rosbag2's minimum: allowed 0 (no splitting) or >= {MIN_SPLIT_SIZE}"
         return None
     if spec.kind is bool:
         return None if isinstance(value, bool) else \

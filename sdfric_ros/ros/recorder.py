@@ -30,7 +30,7 @@ from rclpy.node import Node
 from sdfric_ros.bags.interfaces import TOPIC_TYPES
 from sdfric_ros.bags.metadata import RELIABLE as RELIABLE_OFFER
 from sdfric_ros.bags.metadata import QosProfile
-from sdfric_ros.bags.writer import BagWriter
+from sdfric_ros.bags.writer import DEFAULT_CACHE_SIZE, BagWriter
 from sdfric_ros.core.errors import BagError, BagWriteError, SdfricError
 from sdfric_ros.ros.node import ParameterizedNode, startup_checks
 from sdfric_ros.ros.params import DEFAULT_RECORD_TOPICS, RECORDER
@@ -82,6 +82,7 @@ class BagRecorder:
 
     def __init__(self, node: Node, bag_dir: str, topics: Sequence[str] = DEFAULT_RECORD_TOPICS, *,
                  compression: str = "zstd", chunk_size: int = 1024 * 1024, flush_period: float = 1.0,
+                 max_bag_size: int = 0, max_bag_duration: float = 0.0, max_cache_size: int = DEFAULT_CACHE_SIZE,
                  topic_types: dict[str, str] | None = None, discovery_period: float = 0.5,
                  on_error: Callable[[SdfricError], None] | None = None) -> None:
         self.node = node
@@ -97,7 +98,9 @@ class BagRecorder:
         self._timer = None
         try:
             self.writer = BagWriter(bag_dir, compression=compression, chunk_size=chunk_size,
-                                    flush_period=flush_period, on_error=self._writer_failed)
+                                    flush_period=flush_period, max_bag_size=max_bag_size,
+                                    max_bag_duration=max_bag_duration, max_cache_size=max_cache_size,
+                                    on_error=self._writer_failed)
         except BagError as exc:
             self._report(exc)
             return
@@ -114,7 +117,9 @@ class BagRecorder:
             return None
         p = {name: node.get_parameter(name).value for name in RECORDER}
         return cls(node, str(p["bag_dir"]), list(p["record_topics"]), compression=p["compression"],
-                   chunk_size=int(p["chunk_size"]), flush_period=float(p["flush_period"]), **kwargs)
+                   chunk_size=int(p["chunk_size"]), flush_period=float(p["flush_period"]),
+                   max_bag_size=int(p["max_bag_size"]), max_bag_duration=float(p["max_bag_duration"]),
+                   max_cache_size=int(p["max_cache_size"]), **kwargs)
 
     # -- subscriptions --------------------------------------------------------------------------------
     def _subscribe_known(self) -> None:
@@ -194,6 +199,8 @@ class BagRecorder:
             out["bag_messages_received"] = str(sum(self.received.values()))
             out["bag_messages_written"] = str(sum(self.writer.message_counts.values()))
             out["bag_messages_dropped"] = str(self.writer.dropped)
+            out["messages_lost"] = str(sum(self.writer.messages_lost.values()))  # the cache was full
+            out["bag_files"] = str(len(self.writer.mcap_paths))
         if self.error is not None:
             out["bag_error"] = str(self.error)
         return out
