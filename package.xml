@@ -9,21 +9,26 @@
   <maintainer email="maintainers@sdfric.invalid">sdfric_ros maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- ROS 2 Jazzy packages (checked against ros/rosdistro jazzy/distribution.yaml) -->
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <!-- rosdep keys (checked against ros/rosdistro rosdep/python.yaml); zstandard, for the default zstd
+       compression of recorded bags, has no rosdep key: `sudo apt install python3-zstandard` (README) -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-mcap</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
-  <test_depend>ament_copyright</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

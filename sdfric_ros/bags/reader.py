@@ -158,6 +158,8 @@ class _FileReader:
         data = self._load()
         try:
             self._records(memoryview(data), top=True)
+        except BagError:
+            raise  # not a damaged file: a reason to give the user (a missing decompressor)
         except EOFError as exc:
             self._cut(str(exc))
         except (struct.error, ValueError, UnicodeDecodeError) as exc:

@@ -26,6 +26,8 @@ import zlib
 from dataclasses import dataclass, field
 from typing import BinaryIO
 
+from sdfric_ros.core.errors import BagError
+
 __all__ = ["MAGIC", "OP_HEADER", "OP_FOOTER", "OP_SCHEMA", "OP_CHANNEL", "OP_MESSAGE", "OP_CHUNK",
            "OP_MESSAGE_INDEX", "OP_CHUNK_INDEX", "OP_STATISTICS", "OP_METADATA", "OP_METADATA_INDEX",
            "OP_SUMMARY_OFFSET", "OP_DATA_END", "RECORD_HEADER", "MESSAGE_HEADER", "COMPRESSIONS", "McapFile",
@@ -89,12 +91,25 @@ def decompress(name: str, data: bytes, size: int) -> bytes:
     if name == "":
         return data
     if name == "zstd":
-        import zstandard
-        return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+        return _zstandard().ZstdDecompressor().decompress(data, max_output_size=size)
     if name == "lz4":
-        import lz4.frame
+        try:
+            import lz4.frame
+        except ImportError:
+            raise BagError("this bag's chunks are lz4-compressed: install the Python package lz4 to read it") \
+                from None
         return lz4.frame.decompress(data)
     raise ValueError(f"unsupported chunk compression {name!r}")
+
+
+def _zstandard():
+    """The zstandard module (zstd chunks: rosbag2's MCAP default); a one-line BagError where it is missing."""
+    try:
+        import zstandard
+    except ImportError:
+        raise BagError("zstd chunk compression needs the Python package zstandard (sudo apt install "
+                       "python3-zstandard, or pip install zstandard); or record with compression none") from None
+    return zstandard
 
 
 @dataclass
@@ -127,8 +142,7 @@ class McapFile:
         self.compression = compression
         self.chunk_size = chunk_size
         if compression == "zstd":
-            import zstandard
-            self._compress = zstandard.ZstdCompressor(level=1).compress  # rosbag2's mcap default: fastest
+            self._compress = _zstandard().ZstdCompressor(level=1).compress  # rosbag2's mcap default: fastest
         self.schemas: list[bytes] = []
         self.channels: list[bytes] = []
         self.chunk_indexes: list[bytes] = []

@@ -13,6 +13,7 @@ from sdfric_ros.bags.cdr import joint_state_encoder
 from sdfric_ros.bags.interfaces import JOINT_STATE
 from sdfric_ros.bags.writer import BagWriter
 from sdfric_ros.bench.common import best_time, machine_line
+from sdfric_ros.core.errors import RuntimeFailure
 
 __all__ = ["bench_bag"]
 
@@ -42,8 +43,11 @@ def _record(tmp: str, compression: str, messages: list[bytes], stamps: list[int]
 
 def _rosbags(path, n: int, repeat: int) -> tuple[float, float]:
     """Best times of rosbags' AnyReader on the bag: reading the raw bytes, and reading + deserializing."""
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
+    try:
+        from rosbags.highlevel import AnyReader
+        from rosbags.typesys import Stores, get_typestore
+    except ImportError:
+        raise RuntimeFailure("sdfric bench bag compares with rosbags: pip install rosbags") from None
     typestore = get_typestore(Stores.ROS2_JAZZY)
 
     def read() -> int:
