@@ -32,6 +32,7 @@ setup(
             "controller = sdfric_ros.ros.entry:controller",
             "monitor = sdfric_ros.ros.entry:monitor",
             "replay = sdfric_ros.ros.entry:replay",
+            "composed = sdfric_ros.ros.entry:composed",
         ],
     },
 )

@@ -25,7 +25,7 @@
     sim_duration: 0.0         # sim mode: stop at this simulated time [s]; 0 = run for ever
     wait_for_nodes: "controller, monitor"  # sim mode: before sample 0, wait for these nodes' readers
     min_subscribers: 0        # sim mode: further /joint_states readers to wait for (a recorder, a collector)
-    clock_period: 0.01        # sim mode: /clock every this much simulated time [s]; 0 = every sample
+    clock_period: 0.1         # sim mode: /clock every this much simulated time [s]; 0 = every sample
     resend_period: 0.05       # sim mode: re-publish the waiting state after this [s]
     # monitor
     velocity_amplitude: 32.4593  # describing-function V [rad/s] (Table 1)

@@ -61,7 +61,7 @@ def test_drop_counter_reports_every_kind():
     c.add("non_finite")
     items = dict(c.items())
     assert items == {"dropped_empty": "0", "dropped_missing_joint": "0", "dropped_length_mismatch": "0",
-                     "dropped_non_finite": "2"} and c.total == 2
+                     "dropped_non_finite": "2", "dropped_malformed": "0"} and c.total == 2
 
 
 @pytest.mark.parametrize("point", ["A", "B", "D"])

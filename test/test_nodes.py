@@ -26,7 +26,8 @@ def _status(collector: harness.Collector, prefix: str) -> dict:
     return next((v for k, v in collector.status.items() if k.startswith(prefix)), {})
 
 
-def _lockstep_check(run: harness.LoopRun, point: str, duration: float) -> np.ndarray:
+def _lockstep_check(run: harness.LoopRun, point: str, duration: float,
+                    processes: tuple[str, ...] = ("plant", "controller", "monitor")) -> np.ndarray:
     config = load_config(CONFIG / f"point_{point}.yaml")
     (p,) = config.points.values()
     ref = simulate(config.disk, config.control(p), config.initial, duration)
@@ -38,7 +39,7 @@ def _lockstep_check(run: harness.LoopRun, point: str, duration: float) -> np.nda
     assert float(dx.max()) <= 1e-12
     assert len(run.commands) == ref.n_samples  # exactly one command per sample, none stale
     assert np.array_equal(np.array([c[0] for c in run.commands]), ref.u)
-    assert run.returncodes == {"plant": 0, "controller": 0, "monitor": 0}
+    assert run.returncodes == {name: 0 for name in processes}
     return dx
 
 
@@ -76,6 +77,17 @@ def test_lockstep_is_exact_under_cpu_load(tmp_path):
             b.kill()
             b.wait()
     _lockstep_check(run, "E", 1.5)
+
+
+def test_composed_process_is_the_same_loop_exactly(tmp_path):
+    """The three nodes in one process (``composed``) give the same samples, commands and verdict (point C)."""
+    run = harness.run_loop([CONFIG / "point_C.yaml"], 1.2, log_dir=tmp_path, composed=True)
+    _lockstep_check(run, "C", 1.2, processes=("composed",))
+    assert run.monitor["agree"] is True
+    assert run.status["plant: disk_joint"]["node"] == "/plant"
+    assert {k.split(":")[0] for k in run.status} >= {"plant", "controller", "monitor"}
+    pids = {v["pid"] for k, v in run.status.items() if k.split(":")[0] in ("plant", "controller", "monitor")}
+    assert len(pids) == 1  # really one process
 
 
 def test_monitor_says_linear_at_D(tmp_path):
@@ -203,8 +215,8 @@ def test_each_bad_message_kind_is_survived_and_counted(domain, tmp_path):
         assert collector.spin_until(lambda: pub_state.get_subscription_count() >= 2 and
                                     pub_cmd.get_subscription_count() >= 2, 60, procs)
         # handshake: good messages until every reader has received one (writer-side matching is not enough)
-        good = JointState(name=["other_joint", "disk_joint"], position=[5.0, 0.2], velocity=[0.0, 0.0],
-                          effort=[0.0, 0.0])
+        # positions only (a driver without velocity and effort): the monitor then listens to the commands too
+        good = JointState(name=["other_joint", "disk_joint"], position=[5.0, 0.2])
 
         def received() -> bool:
             c, m, p = (_status(collector, s) for s in ("controller:", "monitor:", "plant:"))
@@ -226,11 +238,16 @@ def test_each_bad_message_kind_is_survived_and_counted(domain, tmp_path):
         for kind, data in BAD_COMMANDS.items():
             for _ in range(2):
                 pub_cmd.publish(Float64MultiArray(data=data))
+        for _ in range(3):  # bytes that are no JointState / no Float64MultiArray at all
+            pub_state.publish(b"\x00\x01\x00\x00\x07")
+        for _ in range(2):
+            pub_cmd.publish(b"\x00\x01\x00\x00\x07")
 
         def counted() -> bool:
             c, m, p = (_status(collector, s) for s in ("controller:", "monitor:", "plant:"))
-            return all(c.get(f"dropped_{k}") == 3 and m.get(f"dropped_{k}") == 3 for k in BAD_STATES) and \
-                all(p.get(f"dropped_{k}") == 2 and m.get(f"dropped_command_{k}") == 2 for k in BAD_COMMANDS)
+            return all(c.get(f"dropped_{k}") == 3 and m.get(f"dropped_{k}") == 3 for k in (*BAD_STATES, "malformed")) \
+                and all(p.get(f"dropped_{k}") == 2 and m.get(f"dropped_command_{k}") == 2
+                        for k in (*BAD_COMMANDS, "malformed"))
 
         assert collector.spin_until(counted, 60, procs), {k: {n: v for n, v in st.items() if "dropped" in n}
                                                           for k, st in collector.status.items()}

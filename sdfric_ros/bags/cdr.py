@@ -22,13 +22,14 @@ from __future__ import annotations
 
 import math
 import struct
-from dataclasses import dataclass
-from typing import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Callable, NamedTuple, Sequence
 
 import numpy as np
 
-__all__ = ["JointStateSample", "JointSeries", "encode_joint_state", "joint_state_encoder", "decode_joint_state",
-           "joint_series", "joint_names", "encode_diagnostic_array", "decode_diagnostic_array", "stamp_parts"]
+__all__ = ["JointStateSample", "JointSeries", "JointReading", "JointReader", "encode_joint_state", "joint_state_encoder", "decode_joint_state",
+           "joint_series", "joint_names", "float64_array_encoder", "decode_float64_array", "encode_diagnostic_array",
+           "decode_diagnostic_array", "stamp_parts"]
 
 _U32 = {"<": struct.Struct("<I"), ">": struct.Struct(">I")}
 _STAMP = {"<": struct.Struct("<iI"), ">": struct.Struct(">iI")}
@@ -45,6 +46,7 @@ class JointStateSample:
     velocity: tuple[float, ...]
     effort: tuple[float, ...]
     frame_id: str = ""
+    stamp_ns: int = field(default=0, compare=False)  #: the header stamp in integer nanoseconds (decoded)
 
 
 @dataclass
@@ -111,7 +113,8 @@ def encode_joint_state(msg: JointStateSample) -> bytes:
     return bytes(buf)
 
 
-def joint_state_encoder(names: Sequence[str], frame_id: str = "") -> Callable[..., bytes]:
+def joint_state_encoder(names: Sequence[str], frame_id: str = "", *, nanoseconds: bool = False
+                        ) -> Callable[..., bytes]:
     """A fast encoder for JointStates of a fixed joint list.
 
     Parameters
@@ -120,6 +123,8 @@ def joint_state_encoder(names: Sequence[str], frame_id: str = "") -> Callable[..
         The joints, in order.
     frame_id : str
         The header's frame.
+    nanoseconds : bool
+        The stamp is given as integer nanoseconds (exact) instead of seconds.
 
     Returns
     -------
@@ -138,13 +143,54 @@ def joint_state_encoder(names: Sequence[str], frame_id: str = "") -> Callable[..
 
     def encode(t: float, position: Sequence[float], velocity: Sequence[float], effort: Sequence[float]) -> bytes:
         buf = bytearray(template)
-        stamp.pack_into(buf, 4, *stamp_parts(t))
+        stamp.pack_into(buf, 4, *(divmod(t, 1_000_000_000) if nanoseconds else stamp_parts(t)))
         if n:
             block.pack_into(buf, offsets[0], *position)
             block.pack_into(buf, offsets[1], *velocity)
             block.pack_into(buf, offsets[2], *effort)
         return bytes(buf)
     return encode
+
+
+def float64_array_encoder(n: int = 1) -> Callable[..., bytes]:
+    """A fast encoder of std_msgs/Float64MultiArray with an empty layout and ``n`` values: ``f(*values) -> bytes``.
+
+    The bytes are what rclpy serializes for ``Float64MultiArray(data=[...])`` (the alignment padding
+    zeroed, where rclpy leaves whatever was in its buffer).
+
+    >>> len(float64_array_encoder()(1.5)), decode_float64_array(float64_array_encoder()(1.5))
+    (28, (1.5,))
+    """
+    # encapsulation, layout.dim = [] (u32 0), layout.data_offset (u32 0), data: u32 n, then n doubles at 8
+    head = b"\x00\x01\x00\x00" + struct.pack("<III", 0, 0, n)
+    pad = b"\x00" * ((-(len(head) - 4)) % 8)
+    values = struct.Struct(f"<{n}d")
+    prefix = head + pad
+
+    def encode(*data: float) -> bytes:
+        return prefix + values.pack(*data)
+    return encode
+
+
+def decode_float64_array(data: bytes | memoryview) -> tuple[float, ...]:
+    """The ``data`` of a CDR std_msgs/Float64MultiArray (either endianness; the layout is skipped).
+
+    >>> decode_float64_array(float64_array_encoder(2)(1.0, -2.5))
+    (1.0, -2.5)
+    """
+    e = _endianness(data)
+    u32 = _U32[e]
+    try:
+        dims = u32.unpack_from(data, 4)[0]
+        o = 8
+        for _ in range(dims):  # MultiArrayDimension: string label, u32 size, u32 stride
+            _, o = _get_string(data, o, u32, "replace")
+            o = _pad(o, 4) + 8
+        o = _pad(o, 4) + 4  # data_offset
+        values, _ = _float64s(data, o, e)
+    except (struct.error, UnicodeDecodeError) as exc:
+        raise ValueError(f"malformed Float64MultiArray: {exc}") from None
+    return values
 
 
 def encode_diagnostic_array(stamp: float, statuses: Sequence[dict]) -> bytes:
@@ -234,15 +280,17 @@ def _float64s(d: bytes | memoryview, o: int, e: str) -> tuple[tuple[float, ...],
     return struct.unpack_from(f"{e}{k}d", d, o), o + 8 * k
 
 
-def _float64_at(d: bytes | memoryview, o: int, e: str, index: int) -> tuple[float | None, int]:
-    """Element ``index`` of the float64 sequence at ``o`` (None if it is shorter) and the offset after it."""
+def _float64_at(d: bytes | memoryview, o: int, e: str, index: int) -> tuple[float | None, int, int]:
+    """Element ``index`` of the float64 sequence at ``o`` (None if it is shorter), its length, the offset after."""
     o = _pad(o, 4)
     k = _U32[e].unpack_from(d, o)[0]
     o += 4
     if k:
         o = _pad(o, 8)
-    value = _F64[e].unpack_from(d, o + 8 * index)[0] if index < k else None
-    return value, o + 8 * k
+    if o + 8 * k > len(d):
+        raise struct.error("array beyond the message")
+    value = _F64[e].unpack_from(d, o + 8 * index)[0] if 0 <= index < k else None
+    return value, k, o + 8 * k
 
 
 def decode_joint_state(data: bytes | memoryview) -> JointStateSample:
@@ -268,7 +316,94 @@ def decode_joint_state(data: bytes | memoryview) -> JointStateSample:
         effort, o = _float64s(data, o, e)
     except (struct.error, UnicodeDecodeError) as exc:
         raise ValueError(f"malformed JointState: {exc}") from None
-    return JointStateSample(sec + nsec * 1e-9, tuple(names or ()), position, velocity, effort, frame_id=frame)
+    return JointStateSample(sec + nsec * 1e-9, tuple(names or ()), position, velocity, effort, frame_id=frame,
+                            stamp_ns=sec * 1_000_000_000 + nsec)
+
+
+class JointReading(NamedTuple):
+    """One joint of one JointState, with the array lengths a validity check needs."""
+
+    stamp_ns: int
+    n_names: int
+    index: int  #: of the joint in ``name``; -1 where it is absent
+    n_position: int
+    n_velocity: int
+    n_effort: int
+    position: float | None  #: None where the array is shorter than the index (or the joint absent)
+    velocity: float | None
+    effort: float | None
+
+
+class JointReader:
+    """Reads one joint from serialized JointStates, re-using the parsed names block while its bytes repeat.
+
+    The nodes (one message per callback) and :func:`joint_series` (a bag) read with it: a message of a
+    fixed joint set costs a few struct lookups.
+
+    >>> r = JointReader("b")
+    >>> r.read(encode_joint_state(JointStateSample(2.5, ("a", "b"), (1.0, 2.0), (), (0.5, 0.25))))
+    JointReading(stamp_ns=2500000000, n_names=2, index=1, n_position=2, n_velocity=0, n_effort=2, position=2.0, \
+velocity=None, effort=0.25)
+    """
+
+    def __init__(self, joint: str) -> None:
+        self.joint = joint
+        self._target = joint.encode()
+        self._names: bytes | None = None  # the last names block, its joint index and name count
+        self._index = -1
+        self._n_names = 0
+        self._layout: tuple | None = None  # (length, frame length, names start, offsets...) of the last message
+
+    def read(self, d: bytes | memoryview) -> JointReading:
+        """The joint in one message; ValueError if the bytes are not a JointState.
+
+        A message of the same length, frame and names block as the last one has its values at the
+        same offsets: a few ``unpack_from`` (the steady state of a driver publishing one joint set).
+        """
+        e = _endianness(d)
+        u32 = _U32[e]
+        try:
+            sec, nsec = _STAMP[e].unpack_from(d, 4)
+            frame = u32.unpack_from(d, 12)[0]
+            layout = self._layout
+            if layout is not None and layout[0] == len(d) and layout[1] == frame and layout[2] == e:
+                o, cached = layout[3], self._names
+                _, _, _, _, n_p, n_v, n_e, at_p, at_v, at_e, c_p, c_v, c_e = layout
+                if d[o:o + len(cached)] == cached and u32.unpack_from(d, c_p)[0] == n_p and \
+                        u32.unpack_from(d, c_v)[0] == n_v and u32.unpack_from(d, c_e)[0] == n_e:
+                    f64 = _F64[e].unpack_from
+                    return JointReading(sec * 1_000_000_000 + nsec, self._n_names, self._index, n_p, n_v, n_e,
+                                        f64(d, at_p)[0] if at_p >= 0 else None,
+                                        f64(d, at_v)[0] if at_v >= 0 else None,
+                                        f64(d, at_e)[0] if at_e >= 0 else None)
+            return self._parse(d, e, u32, sec, nsec, frame)
+        except (struct.error, IndexError) as exc:
+            self._names = self._layout = None
+            raise ValueError(f"malformed JointState: {exc}") from None
+
+    def _parse(self, d, e: str, u32: struct.Struct, sec: int, nsec: int, frame: int) -> JointReading:
+        names_start = _pad(16 + frame, 4)
+        n_names = u32.unpack_from(d, names_start)[0]
+        _, index, end = _names_end(d, names_start, u32, self._target)
+        self._names, self._index, self._n_names = bytes(d[names_start:end]), index, n_names
+        offsets, values, counts, count_at = [], [], [], []
+        o = end
+        for _ in range(3):  # position, velocity, effort
+            o = _pad(o, 4)
+            count_at.append(o)
+            k = u32.unpack_from(d, o)[0]
+            o += 4
+            if k:
+                o = _pad(o, 8)
+            if o + 8 * k > len(d):
+                raise struct.error("array beyond the message")
+            at = o + 8 * index if 0 <= index < k else -1
+            offsets.append(at)
+            values.append(_F64[e].unpack_from(d, at)[0] if at >= 0 else None)
+            counts.append(k)
+            o += 8 * k
+        self._layout = (len(d), frame, e, names_start, *counts, *offsets, *count_at)
+        return JointReading(sec * 1_000_000_000 + nsec, n_names, index, *counts, *values)
 
 
 def joint_series(messages: Sequence[tuple[int, bytes]], joint: str) -> JointSeries:
@@ -284,43 +419,28 @@ def joint_series(messages: Sequence[tuple[int, bytes]], joint: str) -> JointSeri
     Returns
     -------
     JointSeries
-        Messages without the joint (or malformed) are counted in ``skipped``.
+        Messages without the joint's position (or malformed) are counted in ``skipped``.
     """
     n = len(messages)
     ts, xs, vs, es = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     k = skipped = 0
-    cached: bytes | None = None  # the last names block and the joint's index in it
-    cached_index = -1
-    target = joint.encode()
+    reader = JointReader(joint)
+    read = reader.read
     nan = math.nan
     for _, d in messages:
         try:
-            e = "<" if d[1] == 1 else ">"
-            u32 = _U32[e]
-            sec, nsec = _STAMP[e].unpack_from(d, 4)
-            o = _pad(16 + u32.unpack_from(d, 12)[0], 4)
-            if cached is not None and d[o:o + len(cached)] == cached:
-                index, o = cached_index, o + len(cached)
-            else:
-                _, index, end = _names_end(d, o, u32, target)
-                cached, cached_index, o = bytes(d[o:end]), index, end
-            if index < 0:
-                skipped += 1
-                continue
-            x, o = _float64_at(d, o, e, index)
-            if x is None:
-                skipped += 1
-                continue
-            v, o = _float64_at(d, o, e, index)
-            effort, o = _float64_at(d, o, e, index)
-        except (struct.error, IndexError):
+            r = read(d)
+        except ValueError:
             skipped += 1
-            cached = None
             continue
+        if r.position is None:
+            skipped += 1
+            continue
+        sec, nsec = divmod(r.stamp_ns, 1_000_000_000)
         ts[k] = sec + nsec * 1e-9
-        xs[k] = x
-        vs[k] = nan if v is None else v
-        es[k] = nan if effort is None else effort
+        xs[k] = r.position
+        vs[k] = nan if r.velocity is None else r.velocity
+        es[k] = nan if r.effort is None else r.effort
         k += 1
     return JointSeries(ts[:k], xs[:k], vs[:k], es[:k], skipped)
 

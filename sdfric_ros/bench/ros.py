@@ -1,4 +1,10 @@
-"""``sdfric bench ros``: the three-process lockstep vs raw rclpy round trips; realtime timer periods."""
+"""``sdfric bench ros``: the lockstep (three processes, and composed in one) beside raw rclpy ping-pongs.
+
+Every rate of a row is measured back to back in one run (the machine is shared):
+the three-process lockstep against a two-process ping-pong with the loop's
+message types (JointState -> Float64MultiArray), the composed lockstep against the
+same ping-pong in one process; then the realtime timer periods at 1 and 4 ms.
+"""
 
 from __future__ import annotations
 
@@ -8,53 +14,81 @@ import tempfile
 from sdfric_ros.bench.common import machine_line, package_version
 from sdfric_ros.core.config import package_config_dir
 from sdfric_ros.ros import harness
-from sdfric_ros.ros.echo import raw_round_trips
+from sdfric_ros.ros.echo import ping_pong
 
-__all__ = ["bench_ros"]
+__all__ = ["bench_ros", "lockstep_rate"]
+
+DURATION = 6.0  # point A: 3001 samples
+
+
+def lockstep_rate(tmp: str, *, composed: bool) -> float:
+    """The plant's samples/s over a sim-mode run of point A (no collector reading the loop's topics)."""
+    params = [package_config_dir() / "sdfric.yaml"]
+    run = harness.run_loop(params, DURATION, log_dir=tmp, collect_states=False, composed=composed)
+    plant = next((v for k, v in run.status.items() if k.startswith("plant:")), {})
+    if not run.completed or run.monitor.get("n_samples") != plant.get("sample", -2) + 1:
+        raise RuntimeError(f"the lockstep run did not complete: {run.outputs}")
+    return float(plant["samples_per_second"])
+
+
+def _rows(repeat: int, tmp: str) -> dict[str, list[float]]:
+    rows: dict[str, list[float]] = {k: [] for k in ("three", "raw2", "raw2_objects", "composed", "raw1",
+                                                    "raw1_objects")}
+    for _ in range(max(1, repeat)):
+        rows["raw2"].append(ping_pong(3000, log_dir=tmp))
+        rows["raw2_objects"].append(ping_pong(3000, objects=True, log_dir=tmp))
+        rows["three"].append(lockstep_rate(tmp, composed=False))
+        rows["raw1"].append(ping_pong(10000, in_process=True, log_dir=tmp))
+        rows["raw1_objects"].append(ping_pong(10000, in_process=True, objects=True, log_dir=tmp))
+        rows["composed"].append(lockstep_rate(tmp, composed=True))
+    return rows
 
 
 def bench_ros(repeat: int) -> str:
-    """Three-process lockstep rate vs raw rclpy round trips (same run); realtime timer periods at 1 and 4 ms."""
+    """The lockstep rates beside raw ping-pongs, measured side by side; realtime timer periods at 1 and 4 ms."""
     params = [package_config_dir() / "sdfric.yaml"]
-    duration = 6.0  # point A: 3001 samples
-    raw, loop = [], []
     with tempfile.TemporaryDirectory(prefix="sdfric_bench_") as tmp:
-        for _ in range(max(1, repeat)):
-            raw.append(raw_round_trips(3000, log_dir=tmp))
-            run = harness.run_loop(params, duration, log_dir=tmp, collect_states=False)
-            plant = next(v for k, v in run.status.items() if k.startswith("plant:"))
-            if not run.completed or run.monitor.get("n_samples") != plant["sample"] + 1:
-                raise RuntimeError("the lockstep run did not complete")
-            loop.append(float(plant["samples_per_second"]))
+        rows = _rows(repeat, tmp)
         realtime = []
         for tau in (1e-3, 4e-3):
             st = harness.run_realtime(params, 3.0, overrides={"sample_period": tau}, log_dir=tmp)
             realtime.append((tau, next(v for k, v in st.items() if k.startswith("controller:"))))
-    best_raw, best_loop = max(raw), max(loop)
+    med = {k: statistics.median(v) for k, v in rows.items()}
     lines = [
-        f"Machine: {machine_line()}; rclpy {package_version('ros-jazzy-rclpy')} + Fast DDS, EventsExecutor driven by spin_once, "
-        "reliable QoS, ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST. Shared 2-core VM: other jobs run at the same "
-        "time, so the rates vary from run to run by a factor up to ~2; both rates of a row are measured "
-        "back to back.",
+        f"Machine: {machine_line()}; rclpy {package_version('ros-jazzy-rclpy')} + Fast DDS, EventsExecutor driven "
+        "by spin_once, reliable QoS, ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST. Shared 2-core VM: rates vary from "
+        "run to run; the rates of a row are measured back to back.",
         "",
-        f"Lockstep: plant + controller + monitor as three processes (sim mode, point A, {duration:g} s "
-        f"simulated = {int(duration / 2e-3) + 1} samples; the plant's samples/s over steady-clock time from "
-        "sample 0 to the last sample; the monitor saw every sample). Raw: one process publishes a "
-        "Float64MultiArray, an echo process answers it, 3000 round trips (the floor of one lockstep step).",
+        f"Lockstep: plant, controller and monitor in sim mode at point A, {DURATION:g} s simulated = "
+        f"{int(DURATION / 2e-3) + 1} samples; the plant's samples/s from sample 0 to the last; the monitor saw "
+        "every sample. *Three processes*: the executables; *composed*: the three nodes in one process on one "
+        "executor. Raw: a ping node publishes a JointState, an echo answers with a Float64MultiArray, the pong's "
+        "callback sends the next ping (the floor of one lockstep step) -- with serialized bytes, as the nodes "
+        "send them, and with rclpy message objects, as a plain rclpy node does; in two processes, or both nodes "
+        "on one executor in one process.",
         "",
-        "| run | lockstep [samples/s] | raw round trips [1/s] | lockstep / raw |",
-        "|---|---|---|---|",
+        "| run | three processes | raw 2-process, bytes | raw 2-process, objects | composed | "
+        "raw in-process, bytes | raw in-process, objects |",
+        "|---|---|---|---|---|---|---|",
     ]
-    for i, (lr, rr) in enumerate(zip(loop, raw), 1):
-        lines.append(f"| {i} | {lr:.0f} | {rr:.0f} | {100 * lr / rr:.0f} % |")
-    lines += [f"| median | {statistics.median(loop):.0f} | {statistics.median(raw):.0f} | "
-              f"{100 * statistics.median(loop) / statistics.median(raw):.0f} % |",
-              f"| best of each | {best_loop:.0f} | {best_raw:.0f} | {100 * best_loop / best_raw:.0f} % |",
+    keys = ("three", "raw2", "raw2_objects", "composed", "raw1", "raw1_objects")
+    for i in range(len(rows["three"])):
+        lines.append(f"| {i + 1} | " + " | ".join(f"{rows[k][i]:.0f}" for k in keys) + " |")
+    lines.append("| median | " + " | ".join(f"{med[k]:.0f}" for k in keys) + " |")
+    lines += ["",
+              "Ratios of the medians (targets of issue 9: three processes >= 75 % of the raw two-process "
+              "ping-pong; composed >= 2x the three processes and >= 60 % of the raw in-process ping-pong):",
+              "",
+              f"- three processes / raw 2-process: {100 * med['three'] / med['raw2_objects']:.0f} % of the rclpy-object "
+              f"ping-pong, {100 * med['three'] / med['raw2']:.0f} % of the serialized one;",
+              f"- composed / three processes: {med['composed'] / med['three']:.2f}x;",
+              f"- composed / raw in-process: {100 * med['composed'] / med['raw1_objects']:.0f} % of the rclpy-object "
+              f"ping-pong, {100 * med['composed'] / med['raw1']:.0f} % of the serialized one.",
               "",
               "Realtime mode (plant + controller + monitor; the controller's last status after 3 s of wall time "
-              "from its first command, counted from the controller's start; wall-clock timer at tau; plant "
-              "publish_period 0.5 ms; late = period > 1.5 tau; missed = ticks that should have happened in "
-              "late periods; stale = the state used was older than tau):",
+              "from its first command; wall-clock timer at tau; plant publish_period 0.5 ms; late = period > "
+              "1.5 tau; missed = ticks that should have happened in late periods; stale = the state used was "
+              "older than tau):",
               "",
               "| tau [ms] | ticks | period mean [ms] | p99 [ms] | max [ms] | late ticks | missed ticks | "
               "stale states |",

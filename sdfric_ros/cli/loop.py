@@ -37,7 +37,7 @@ def _g(value: object) -> str:
     return format_value(value, 6)
 
 
-def loop_report(run: harness.LoopRun, params_file: Path, duration: float) -> str:
+def loop_report(run: harness.LoopRun, params_file: Path, duration: float, composed: bool = False) -> str:
     """The monitor's final verdict next to the theory (and the lockstep vs the offline simulation)."""
     config = load_config(params_file)
     point = next(iter(config.points.values()))
@@ -56,7 +56,7 @@ def loop_report(run: harness.LoopRun, params_file: Path, duration: float) -> str
             ("time to rest [s] (theory: offline sim)", m.get("t_rest"), sim.t_rest)]
     lines = [f"sdfric loop: {params_file} (tau = {point.sample_period:g} s, kp = {point.kp:g} N m/rad), "
              f"{duration:g} s simulated: {x.size} samples in {run.wall_seconds:.3g} s wall ({rate:.0f} samples/s), "
-             "plant + controller + monitor as separate processes",
+             "plant + controller + monitor " + ("composed in one process" if composed else "as separate processes"),
              f"lockstep vs offline simulate(): {n} samples compared, max |dx| = {dx:.3g} rad",
              "", f"{'':40s}{'monitor (observed)':>20s}{'theory':>14s}"]
     lines += [f"{name:40s}{_g(obs):>20s}{_g(th):>14s}" for name, obs, th in rows]
@@ -75,7 +75,7 @@ def run_loop(args: argparse.Namespace) -> int:
     overrides = {"record": True, "bag_dir": str(Path(record).resolve())} if record else None
     with tempfile.TemporaryDirectory(prefix="sdfric_loop_") as tmp:
         run = harness.run_loop([params_file], args.duration, overrides=overrides, log_dir=args.log_dir or tmp,
-                               timeout=args.timeout)
+                               timeout=args.timeout, composed=args.composed)
         for name, code in run.early_exits.items():
             last = (run.outputs[name].strip().splitlines() or ["(no output)"])[-1]
             raise RuntimeFailure(f"{name} exited with status {code} before the run completed: {last}")
@@ -83,7 +83,7 @@ def run_loop(args: argparse.Namespace) -> int:
             tail = " | ".join(line for out in run.outputs.values() for line in out.splitlines()[-2:])
             raise RuntimeFailure(f"the loop did not complete within {args.timeout:g} s "
                                  f"({len(run.samples.x)} samples): {tail}")
-    print(loop_report(run, params_file, args.duration))
+    print(loop_report(run, params_file, args.duration, args.composed))
     if record:
         bag = run.monitor.get("bag")
         if not bag or run.monitor.get("bag_error"):
@@ -101,4 +101,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--timeout", type=real("timeout", low=0.0, low_open=True, high=1e5), default=120.0, help="wall [s]")
     p.add_argument("--log-dir", metavar="DIR", help="keep the nodes' logs here")
     p.add_argument("--record", metavar="BAG_DIR", help="the monitor records the run into a new bag under BAG_DIR")
+    p.add_argument("--composed", action="store_true",
+                   help="the three nodes in one process on one executor (the composed executable)")
     p.set_defaults(func=run_loop)

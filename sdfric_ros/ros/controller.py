@@ -50,6 +50,7 @@ from rclpy.lifecycle import LifecycleNodeMixin, LifecycleState, TransitionCallba
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from sdfric_ros.bags.cdr import JointReader, float64_array_encoder
 from sdfric_ros.core.errors import ParameterError
 from sdfric_ros.core.parameters import ControlParameters
 from sdfric_ros.ros.logic import ControllerLogic, DropCounter, PeriodStats
@@ -73,6 +74,7 @@ class ControllerNode(LifecycleNodeMixin, ParameterizedNode):
         self._service_change_state.callback = self._on_change_state
         self.apply_sim_time()
         self.joint = self.p("joint_name")
+        self._reader = JointReader(self.joint)
         self.mode = self.p("time_mode")
         self.tau = self.p("sample_period")
         self.logic: ControllerLogic | None = None  # configured
@@ -89,7 +91,8 @@ class ControllerNode(LifecycleNodeMixin, ParameterizedNode):
         self.add_post_set_parameters_callback(self._on_parameters)
         self.pub_cmd = self.create_publisher(Float64MultiArray, "/effort_controller/commands", RELIABLE)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE)
-        self.create_subscription(JointState, "/joint_states", self._on_state, RELIABLE)
+        self.create_subscription(JointState, "/joint_states", self._on_state, RELIABLE, raw=True)
+        self._encode = float64_array_encoder(1)
         self.joint_state_readers = 1
         self.create_timer(self.p("diagnostic_period"), self._publish_diagnostics, clock=self.steady)
         self.get_logger().info(f"controller for '{self.joint}' in {self.mode} mode, tau = {self.tau:g} s, "
@@ -176,15 +179,15 @@ class ControllerNode(LifecycleNodeMixin, ParameterizedNode):
                                f"max_effort = {self.p('max_effort'):g}")
 
     def _send(self, u: float) -> None:
-        self.pub_cmd.publish(Float64MultiArray(data=[u]))
+        self.pub_cmd.publish(self._encode(u))
         self.published += 1
         self.wall.tick(time.monotonic())
 
-    def _on_state(self, msg: JointState) -> None:
-        x = self.joint_position(msg, self.joint, self.drops)
-        if x is None:
+    def _on_state(self, data: bytes) -> None:
+        reading = self.joint_reading(data, self._reader, self.drops)
+        if reading is None:
             return
-        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        stamp, x = reading[0], reading[1]
         self.latest = (stamp, x)
         if self.mode != "sim":
             return

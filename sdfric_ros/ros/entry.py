@@ -13,7 +13,7 @@ import sys
 
 from sdfric_ros.ros.signals import STOP
 
-__all__ = ["plant", "controller", "monitor", "replay", "recorder"]
+__all__ = ["plant", "controller", "monitor", "replay", "recorder", "composed"]
 
 
 def _main(module: str) -> int:
@@ -44,6 +44,10 @@ def replay() -> int:
 
 def recorder() -> int:
     return _main("recorder")
+
+
+def composed() -> int:
+    return _main("composed")
 
 
 if __name__ == "__main__":  # pragma: no cover  (python -m sdfric_ros.ros.entry plant ...)

@@ -231,14 +231,15 @@ class LoopRun:
 
 def run_loop(params_files: Sequence[str | Path], duration: float, *, overrides: dict | None = None,
              log_dir: str | Path, timeout: float = 120.0, executables: dict[str, str] | None = None,
-             domain_id: int | None = None, collect_states: bool = True) -> LoopRun:
+             domain_id: int | None = None, collect_states: bool = True, composed: bool = False) -> LoopRun:
     """Plant, controller and monitor in sim mode for ``duration`` simulated seconds; collect everything.
 
     The plant waits for the readers of controller and monitor (``wait_for_nodes``) and the
     collector's before sample 0, so every sample from 0 on is seen.  With
     ``collect_states=False`` (the benchmark) the collector only listens to
-    /diagnostics and is not a reader of the loop's topics.  Returns once
-    the plant has finished and the monitor has reported on every sample.
+    /diagnostics and is not a reader of the loop's topics.  With ``composed`` the three
+    nodes run in one process (the ``composed`` executable).  Returns once the plant has
+    finished and the monitor has reported on every sample.
     """
     log_dir = Path(log_dir)
     log_dir.mkdir(parents=True, exist_ok=True)
@@ -252,7 +253,10 @@ def run_loop(params_files: Sequence[str | Path], duration: float, *, overrides: 
                       "min_subscribers": 1 if collect_states else 0}
         collector = Collector(domain.id, joint=str(common.get("joint_name", "disk_joint")), states=collect_states)
         exes = executables or {}
-        for name, over in (("controller", common), ("monitor", common)):
+        if composed:  # one process: the plant's start-up rule waits for the others and the collector
+            procs.append(start("composed", node_command("composed", params_files, plant_over, exes.get("composed")),
+                               env, log_dir))
+        for name, over in () if composed else (("controller", common), ("monitor", common)):
             procs.append(start(name, node_command(name, params_files, over, exes.get(name)), env, log_dir))
         # the plant last, once the collector sees the controller's command publisher (so it records
         # every command from the first one)
@@ -262,8 +266,9 @@ def run_loop(params_files: Sequence[str | Path], duration: float, *, overrides: 
             early = {p.name: p.popen.returncode for p in procs if p.popen.poll() is not None}
             return LoopRun(collector.samples, [], dict(collector.status), {p.name: p.output() for p in procs},
                            {p.name: p.popen.returncode for p in procs}, {}, 0.0, False, early)
-        procs.insert(0, start("plant", node_command("plant", params_files, plant_over, exes.get("plant")), env,
-                              log_dir))
+        if not composed:
+            procs.insert(0, start("plant", node_command("plant", params_files, plant_over, exes.get("plant")), env,
+                                  log_dir))
         expected: list[int] = []
 
         def done() -> bool:

@@ -6,7 +6,8 @@ Everything here is testable without a ROS graph.
 
 * :func:`pick_joint` / :func:`check_command` validate incoming data and raise
   :class:`Dropped` with a kind (``empty``, ``missing_joint``,
-  ``length_mismatch``, ``non_finite``) that the nodes count in diagnostics.
+  ``length_mismatch``, ``non_finite``; ``malformed`` for bytes that are not the
+  message) that the nodes count in diagnostics.
 * :class:`PlantModel` holds the disk state and integrates it exactly with
   :func:`sdfric_ros.core.simulator.propagate` -- per lockstep sample (sim mode) or
   over any real elapsed time with the held torque (realtime mode).
@@ -27,16 +28,17 @@ from typing import Sequence
 
 import numpy as np
 
+from sdfric_ros.bags.cdr import JointReading
 from sdfric_ros.core.contracts import DECIDED_ENVELOPES
 from sdfric_ros.core.envelope import EnvelopeEstimate, EnvelopeEstimator
 from sdfric_ros.core.parameters import ControlParameters, DiskParameters, InitialState
 from sdfric_ros.core.point_analysis import PredictedEnvelope, analytic, finite_or_none, predicted_envelope
 from sdfric_ros.core.simulator import REVERSAL, STICK, propagate
 
-__all__ = ["DROP_KINDS", "Dropped", "pick_joint", "check_command", "DropCounter", "PlantModel", "stamp_ns",
+__all__ = ["DROP_KINDS", "Dropped", "pick_joint", "joint_values", "check_command", "DropCounter", "PlantModel", "stamp_ns",
            "PeriodStats", "ControllerLogic", "Theory", "theory", "MonitorLogic"]
 
-DROP_KINDS = ("empty", "missing_joint", "length_mismatch", "non_finite")
+DROP_KINDS = ("empty", "missing_joint", "length_mismatch", "non_finite", "malformed")
 
 
 class Dropped(ValueError):
@@ -62,21 +64,30 @@ def pick_joint(names: Sequence[str], position: Sequence[float], velocity: Sequen
     ...     print(exc.kind, "-", exc)
     missing_joint - JointState has no joint 'disk_joint' (names: a)
     """
-    if len(names) == 0 or len(position) == 0:
+    index = list(names).index(joint) if joint in names else -1
+
+    def at(array: Sequence[float]) -> float | None:
+        return float(array[index]) if 0 <= index < len(array) else None
+    reading = JointReading(0, len(names), index, len(position), len(velocity), len(effort), at(position),
+                           at(velocity), at(effort))
+    return joint_values(reading, joint, names)
+
+
+def joint_values(reading: JointReading, joint: str, names: Sequence[str] | None = None
+                 ) -> tuple[float, float | None, float | None]:
+    """The checked ``(position, velocity or None, effort or None)`` of one joint's reading (:class:`Dropped` if
+    unusable); ``names`` only for the message of a missing joint."""
+    r = reading
+    if r.n_names == 0 or r.n_position == 0:
         raise Dropped("empty", "JointState with empty name or position array")
-    if len(position) != len(names) or (len(velocity) not in (0, len(names))) or \
-            (len(effort) not in (0, len(names))):
-        raise Dropped("length_mismatch", f"JointState arrays of mismatched length: {len(names)} names, "
-                                         f"{len(position)} positions, {len(velocity)} velocities, "
-                                         f"{len(effort)} efforts")
-    try:
-        i = list(names).index(joint)
-    except ValueError:
-        shown = ", ".join(list(names)[:8])
-        raise Dropped("missing_joint", f"JointState has no joint {joint!r} (names: {shown})") from None
-    x = float(position[i])
-    v = float(velocity[i]) if len(velocity) else None
-    e = float(effort[i]) if len(effort) else None
+    if r.n_position != r.n_names or r.n_velocity not in (0, r.n_names) or r.n_effort not in (0, r.n_names):
+        raise Dropped("length_mismatch", f"JointState arrays of mismatched length: {r.n_names} names, "
+                                         f"{r.n_position} positions, {r.n_velocity} velocities, "
+                                         f"{r.n_effort} efforts")
+    if r.index < 0:
+        shown = f" (names: {', '.join(list(names)[:8])})" if names is not None else ""
+        raise Dropped("missing_joint", f"JointState has no joint {joint!r}{shown}")
+    x, v, e = r.position, r.velocity, r.effort
     if not math.isfinite(x) or (v is not None and not math.isfinite(v)) or (e is not None and not math.isfinite(e)):
         raise Dropped("non_finite", f"JointState of {joint!r} is not finite: position {x}, velocity {v}, "
                                     f"effort {e}")

@@ -32,6 +32,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from sdfric_ros.bags.cdr import JointReader
 from sdfric_ros.core.diagnostics import LOOP_PARAMETERS, TEXT_PARAMETERS
 from sdfric_ros.core.parameters import ControlParameters, DiskParameters
 from sdfric_ros.ros.logic import DropCounter, MonitorLogic
@@ -50,6 +51,7 @@ class MonitorNode(ParameterizedNode):
         super().__init__("monitor", MONITOR)
         self.apply_sim_time()
         self.joint = self.p("joint_name")
+        self._reader = JointReader(self.joint)
         self.mode = self.p("time_mode")
         self.logic = MonitorLogic(*self._theory_inputs(), hysteresis=self.p("hysteresis"),
                                   rest_time=self.p("rest_time"))
@@ -57,8 +59,10 @@ class MonitorNode(ParameterizedNode):
         self.command_drops = DropCounter()
         self.add_post_set_parameters_callback(self._on_parameters)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE)
-        self.create_subscription(JointState, "/joint_states", self._on_state, RELIABLE_ALL)
-        self.create_subscription(Float64MultiArray, "/effort_controller/commands", self._on_command, RELIABLE_ALL)
+        self.create_subscription(JointState, "/joint_states", self._on_state, RELIABLE_ALL, raw=True)
+        # the applied torque comes with each state (JointState effort: the plant's, ros2_control's); only for a
+        # driver without it does the monitor listen to the commands
+        self._commands = None
         self.recorder = BagRecorder.from_parameters(self)  # None unless record:=true
         self.joint_state_readers = 1 + int(self.recorder is not None and self.recorder.subscribed("/joint_states"))
         # raw subscriptions fail under this rclpy wheel's EventsExecutor (see make_executor)
@@ -78,14 +82,21 @@ class MonitorNode(ParameterizedNode):
         if self.logic.control.setpoint != old_setpoint:
             self.logic.reset()
 
-    def _on_state(self, msg: JointState) -> None:
-        x = self.joint_position(msg, self.joint, self.drops)
-        if x is None:
+    def _on_state(self, data: bytes) -> None:
+        reading = self.joint_reading(data, self._reader, self.drops)
+        if reading is None:
             return
-        self.logic.update(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec, x)
+        stamp, x, _, effort = reading
+        self.logic.update(stamp, x)
+        if effort is not None:
+            self.logic.command(effort)
+        elif self._commands is None:
+            self.get_logger().info("the joint states carry no effort: listening to /effort_controller/commands")
+            self._commands = self.create_subscription(Float64MultiArray, "/effort_controller/commands",
+                                                      self._on_command, RELIABLE_ALL, raw=True)
 
-    def _on_command(self, msg: Float64MultiArray) -> None:
-        u = self.command_value(msg, self.command_drops)
+    def _on_command(self, data: bytes) -> None:
+        u = self.command_value(data, self.command_drops)
         if u is None:
             return
         self.logic.command(u)

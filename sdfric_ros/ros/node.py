@@ -19,10 +19,11 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from sdfric_ros.bags.cdr import JointReader, decode_float64_array, decode_joint_state
 from sdfric_ros.core.config import read_ros_params_file
 from sdfric_ros.core.diagnostics import to_text
 from sdfric_ros.core.errors import InputError, UsageError
-from sdfric_ros.ros.logic import DropCounter, Dropped, check_command, pick_joint
+from sdfric_ros.ros.logic import DropCounter, Dropped, check_command, joint_values
 from sdfric_ros.ros.params import Spec, specs_for, validate
 
 __all__ = ["OK", "WARN", "ERROR", "StartupError", "descriptor", "ParameterizedNode", "status", "diagnostic_array",
@@ -89,19 +90,32 @@ class ParameterizedNode(Node):
         """The current value of a declared parameter."""
         return self.get_parameter(name).value
 
-    def joint_position(self, msg, joint: str, drops: DropCounter) -> float | None:
-        """The position of ``joint`` in a JointState, or None: the message is counted and warned about."""
+    def joint_reading(self, data: bytes, reader: JointReader, drops: DropCounter
+                      ) -> tuple[int, float, float | None, float | None] | None:
+        """``(stamp ns, position, velocity, effort)`` of the reader's joint in a serialized JointState, or None:
+        the message is counted and warned about.  (The nodes subscribe raw: :class:`JointReader` costs a
+        tenth of an rclpy message object, and is the parser of ``sdfric analyze``.)"""
         try:
-            return pick_joint(msg.name, msg.position, msg.velocity, msg.effort, joint)[0]
+            try:
+                reading = reader.read(data)
+            except ValueError as exc:
+                raise Dropped("malformed", str(exc)) from None
+            names = decode_joint_state(data).name if reading.index < 0 else None  # for the message
+            return (reading.stamp_ns, *joint_values(reading, reader.joint, names))
         except Dropped as exc:
             drops.add(exc.kind)
             self.get_logger().warn(f"dropped joint state: {exc}", throttle_duration_sec=1.0)
             return None
 
-    def command_value(self, msg, drops: DropCounter) -> float | None:
-        """The torque of a Float64MultiArray command, or None: the message is counted and warned about."""
+    def command_value(self, data: bytes, drops: DropCounter) -> float | None:
+        """The torque of a serialized Float64MultiArray command, or None: the message is counted and warned
+        about."""
         try:
-            return check_command(msg.data)
+            try:
+                values = decode_float64_array(data)
+            except ValueError as exc:
+                raise Dropped("malformed", str(exc)) from None
+            return check_command(values)
         except Dropped as exc:
             drops.add(exc.kind)
             self.get_logger().warn(f"dropped command: {exc}", throttle_duration_sec=1.0)

@@ -114,7 +114,7 @@ _ALL = [
          read_only=True, empty_ok=True),
     Spec("min_subscribers", int, 0, "sim mode: /joint_states readers to wait for before sample 0 besides those of "
          "wait_for_nodes (a recorder, a test's collector)", low=0, high=100, read_only=True),
-    _f("clock_period", 0.01, "sim mode: publish /clock when this much simulated time passed [s] (0: every sample)",
+    _f("clock_period", 0.1, "sim mode: publish /clock when this much simulated time passed [s] (0: every sample)",
        0.0, 60.0, read_only=True),
     _f("resend_period", 0.05, "sim mode: re-publish the waiting state after this long without a command [s]",
        0.0, 60.0, low_open=True, read_only=True),

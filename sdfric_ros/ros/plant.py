@@ -44,6 +44,7 @@ mode decides when to integrate and publish.
 from __future__ import annotations
 
 import sys
+import time
 
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray
@@ -53,6 +54,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
+from sdfric_ros.bags.cdr import joint_state_encoder
 from sdfric_ros.core.parameters import DiskParameters, InitialState
 from sdfric_ros.ros.logic import DropCounter, PlantModel, stamp_ns
 from sdfric_ros.ros.node import ERROR, OK, WARN, ParameterizedNode, diagnostic_array, startup_checks, status
@@ -77,12 +79,13 @@ class PlantNode(ParameterizedNode):
         self.reset_pending = False
         self.resets = 0
         self.timed_out = False
-        self._last_command = self.steady.now()
+        self._last_command = time.monotonic_ns()  # steady time as integer ns: no rclpy Time on the hot path
         self.add_post_set_parameters_callback(self._on_parameters)
         self.pub_state = self.create_publisher(JointState, "/joint_states", RELIABLE)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE)
         self.sub_cmd = self.create_subscription(Float64MultiArray, "/effort_controller/commands", self._on_command,
-                                                RELIABLE)
+                                                RELIABLE, raw=True)
+        self._encode = joint_state_encoder((self.joint,), nanoseconds=True)  # the same bytes as rclpy's
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.mode: Lockstep | Realtime = Lockstep(self) if self.p("time_mode") == "sim" else Realtime(self)
         self.create_timer(self.p("diagnostic_period"), self._publish_diagnostics, clock=self.steady)
@@ -100,20 +103,17 @@ class PlantNode(ParameterizedNode):
         self.model.disk = self._disk()  # values validated by the on-set callback
 
     # -- shared by both modes ----------------------------------------------------------------------
-    def publish_state(self, stamp: TimeMsg) -> None:
+    def publish_state(self, stamp_ns: int) -> None:
         m = self.model
-        msg = JointState(name=[self.joint], position=[m.x], velocity=[m.v],
-                         effort=[0.0 if self.timed_out else m.applied])
-        msg.header.stamp = stamp
-        self.pub_state.publish(msg)
-        self.mode.last_publish = self.steady.now()
+        self.pub_state.publish(self._encode(stamp_ns, (m.x,), (m.v,), (0.0 if self.timed_out else m.applied,)))
+        self.mode.last_publish = time.monotonic_ns()
 
     def idle_seconds(self) -> float:
         """Wall (steady) time since the last command."""
-        return (self.steady.now() - self._last_command).nanoseconds * 1e-9
+        return (time.monotonic_ns() - self._last_command) * 1e-9
 
     def command_arrived(self) -> None:
-        self._last_command = self.steady.now()
+        self._last_command = time.monotonic_ns()
         if self.timed_out:
             self.timed_out = False
             self.get_logger().info(f"commands are back: {self.mode.resumed}")
@@ -123,8 +123,8 @@ class PlantNode(ParameterizedNode):
         self.resets += 1
         self.model.reset(self._initial())
 
-    def _on_command(self, msg: Float64MultiArray) -> None:
-        u = self.command_value(msg, self.drops)
+    def _on_command(self, data: bytes) -> None:
+        u = self.command_value(data, self.drops)
         if u is None:
             return
         self.n_commands += 1
@@ -170,7 +170,7 @@ class Lockstep:
         self.node = node
         self.started = self.waiting = self.finished = False
         self.resends = self.unexpected_commands = 0
-        self.last_publish = node.steady.now()
+        self.last_publish = time.monotonic_ns()
         self._matched_since = self._t_start = self._t_finish = None
         sim_duration = node.p("sim_duration")
         self.last_sample = int(sim_duration / node.tau + 1e-9) if sim_duration > 0 else None
@@ -191,16 +191,15 @@ class Lockstep:
     def _publish(self, force_clock: bool = False) -> None:
         m = self.node.model
         ns = stamp_ns(m.t)
-        stamp = TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
         if force_clock or m.t >= self._next_clock or self.last_sample == m.j:
-            self.pub_clock.publish(ClockMsg(clock=stamp))
+            self.pub_clock.publish(ClockMsg(clock=TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)))
             self._next_clock = m.t + self.clock_period - 1e-12
-        self.node.publish_state(stamp)
+        self.node.publish_state(ns)
 
     def _watch(self) -> None:
         """Steady-clock timer: start once the readers are matched; watchdog; re-send a waiting state."""
         node = self.node
-        now = node.steady.now()
+        now = time.monotonic_ns()
         if not self.started:
             self._try_start(now)
             return
@@ -210,7 +209,7 @@ class Lockstep:
         if not node.timed_out and idle > node.p("command_timeout"):
             node.timed_out = True
             node.get_logger().warn(f"no command for {idle:.3g} s: torque 0, lockstep paused at t = {node.model.t:g} s")
-        if (now - self.last_publish).nanoseconds * 1e-9 >= self.resend_period:
+        if (now - self.last_publish) * 1e-9 >= self.resend_period:
             self.resends += 1
             self._publish(force_clock=True)
 
@@ -251,7 +250,7 @@ class Lockstep:
             self._matched_since = None
         elif self._matched_since is None:
             self._matched_since = now
-        elif (now - self._matched_since).nanoseconds >= 200_000_000:
+        elif now - self._matched_since >= 200_000_000:
             # ready for 0.2 s: the readers have matched us too (discovery is two-sided)
             self.started = self.waiting = True
             node.destroy_subscription(self._announcements)
@@ -270,7 +269,7 @@ class Lockstep:
                 self.finished = True
                 self.waiting = False
                 m.u = u
-                self._t_finish = node.steady.now()
+                self._t_finish = time.monotonic_ns()
                 node.get_logger().info(f"sim_duration reached: {m.j + 1} samples, t = {m.t:g} s")
             return
         if node.reset_pending:
@@ -294,7 +293,7 @@ class Lockstep:
     def progress(self) -> list[tuple[str, object]]:
         if self._t_start is None:
             return []
-        wall = ((self._t_finish or self.node.steady.now()) - self._t_start).nanoseconds * 1e-9
+        wall = ((self._t_finish or time.monotonic_ns()) - self._t_start) * 1e-9
         return [("wall_seconds", wall), ("samples_per_second", self.node.model.j / wall if wall > 0 else None)]
 
 
@@ -310,7 +309,7 @@ class Realtime:
         self.node = node
         self.clock = node.get_clock()
         self.t_origin = self.clock.now().nanoseconds
-        self.last_publish = node.steady.now()
+        self.last_publish = time.monotonic_ns()
         node.create_timer(node.p("publish_period"), self._tick, clock=self.clock)
 
     def _now(self) -> float:
@@ -334,8 +333,7 @@ class Realtime:
         m.advance_to(now)
         if node.reset_pending:
             node.apply_reset()
-        ns = self.t_origin + stamp_ns(m.t)
-        node.publish_state(TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000))
+        node.publish_state(self.t_origin + stamp_ns(m.t))
 
     def command(self, u: float) -> None:
         self.node.model.advance_to(self._now())

@@ -69,7 +69,7 @@ class Body(Protocol):
     def __call__(self, node: Node, stop: StopRequest) -> int | None: ...
 
 
-def run(prog: str, build: Callable[[Sequence[str]], Node], argv: Sequence[str] | None = None, *,
+def run(prog: str, build: Callable[[Sequence[str]], "Node | Sequence[Node]"], argv: Sequence[str] | None = None, *,
         body: Body | None = None, prepare: Callable[[Sequence[str]], int | None] | None = None) -> int:
     """The main loop of one process: build a node, spin it (or run ``body``) until stopped; the exit status.
 
@@ -78,7 +78,8 @@ def run(prog: str, build: Callable[[Sequence[str]], Node], argv: Sequence[str] |
     prog : str
         The executable's name, the prefix of its one-line errors.
     build : callable
-        ``build(argv) -> Node``, called after ``rclpy.init``; raises InputError for bad input.
+        ``build(argv) -> Node`` (or several nodes: one process, one executor), called after ``rclpy.init``;
+        raises InputError for bad input.
     argv : sequence of str, optional
         The full command line (default ``sys.argv``).
     body : callable, optional
@@ -95,7 +96,7 @@ def run(prog: str, build: Callable[[Sequence[str]], Node], argv: Sequence[str] |
     stop = STOP
     stop.install()  # again, in case main() was called without sdfric_ros.ros.entry (python -m, tests)
     args = list(sys.argv if argv is None else argv)
-    node: Node | None = None
+    nodes: list[Node] = []
     executor = None
     code = 0
     try:  # every failure is reported in one line below; the node is closed and destroyed after it
@@ -104,26 +105,30 @@ def run(prog: str, build: Callable[[Sequence[str]], Node], argv: Sequence[str] |
             if early is not None:
                 return int(early)
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-        node = build(args)
+        built = build(args)
+        nodes = list(built) if isinstance(built, (list, tuple)) else [built]
         if body is not None:
-            code = int(body(node, stop) or 0)
+            code = int(body(nodes[0], stop) or 0)
         else:
-            executor = make_executor(kind=getattr(node, "executor_kind", None))
-            executor.add_node(node)
+            kinds = {getattr(n, "executor_kind", None) for n in nodes} - {None}
+            executor = make_executor(kind=kinds.pop() if kinds else None)
+            for node in nodes:
+                executor.add_node(node)
             spin(executor, stop)
     except ExternalShutdownException:
         pass
     except Exception as exc:  # one line, never a traceback: InputError exit 2, anything else exit 1
         code = _report(prog, exc)
     stop.ignore()
-    try:
-        if node is not None and hasattr(node, "close"):
-            node.close()  # a last status, a finalized bag
-    except Exception as exc:  # noqa: BLE001 -- reported like any failure; the shutdown still happens
-        code = code or _report(prog, exc)
+    for node in nodes:
+        try:
+            if hasattr(node, "close"):
+                node.close()  # a last status, a finalized bag
+        except Exception as exc:  # noqa: BLE001 -- reported like any failure; the shutdown still happens
+            code = code or _report(prog, exc)
     if executor is not None:
         executor.shutdown(timeout_sec=1.0)
-    if node is not None:
+    for node in nodes:
         node.destroy_node()
     rclpy.try_shutdown()
     return code
