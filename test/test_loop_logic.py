@@ -131,6 +131,26 @@ def test_monitor_logic_on_stamps_matches_batch_estimate_and_theory(point, expect
     assert report["repeated_stamps"] == run.n_samples
 
 
+@pytest.mark.parametrize("tau", [2e-3, 1e-3 / 3, 7.3e-4])
+def test_monitor_counts_samples_that_never_arrived_on_the_sim_grid(tau):
+    config = load_config()
+    control = ControlParameters(tau, 0.5)
+    mon = MonitorLogic(config.disk, control, 0.4, 32.4593, on_grid=True)
+    rng = np.random.default_rng(7)
+    j = np.arange(200_000, 205_000)  # far from t = 0: rounding of the stamps must not create gaps
+    keep = np.sort(rng.choice(j, size=4000, replace=False))
+    for k in keep:
+        mon.update(stamp_ns(k * tau), 0.0)
+    mon.update(stamp_ns(keep[-1] * tau), 0.0)  # a re-sent one is not a gap
+    report, _ = mon.report()
+    assert report["samples_missed"] == int(keep[-1] - keep[0] + 1 - keep.size)
+    assert report["repeated_stamps"] == 1
+    off = MonitorLogic(config.disk, control, 0.4, 32.4593)  # realtime: no grid, not counted
+    off.update(0, 0.0)
+    off.update(10**9, 0.0)
+    assert off.report()[0]["samples_missed"] is None
+
+
 def test_monitor_identifies_friction_at_A():
     config = load_config()
     control = config.control(config.point("A"))

@@ -40,6 +40,7 @@ def _lockstep_check(run: harness.LoopRun, point: str, duration: float,
     assert len(run.commands) == ref.n_samples  # exactly one command per sample, none stale
     assert np.array_equal(np.array([c[0] for c in run.commands]), ref.u)
     assert run.returncodes == {name: 0 for name in processes}
+    assert run.monitor["samples_missed"] == 0 and run.monitor["n_samples"] == ref.n_samples
     return dx
 
 
@@ -67,15 +68,8 @@ def test_lockstep_reproduces_offline_simulation_at_unstable_B(tmp_path):
 
 def test_lockstep_is_exact_under_cpu_load(tmp_path):
     """Two busy processes compete for the 2 cores: slower, but the same trajectory (point E)."""
-    import subprocess
-    import sys
-    burners = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]
-    try:
+    with harness.CpuLoad(2):
         run = harness.run_loop([CONFIG / "point_E.yaml"], 1.5, log_dir=tmp_path)
-    finally:
-        for b in burners:
-            b.kill()
-            b.wait()
     _lockstep_check(run, "E", 1.5)
 
 

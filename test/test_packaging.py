@@ -59,3 +59,44 @@ def test_package_xml_is_format_3_ament_python_with_pytest():
     assert root.find("name").text == "sdfric_ros"
     assert root.find("export/build_type").text == "ament_python"
     assert _depends()["test_depend"] == {"python3-pytest"}
+
+
+#: What ros/rosdistro says at commit 8468e88ccd523427f9131e39d2af0938f1c298b2 (2026-08-22), read from
+#: rosdep/python.yaml, rosdep/base.yaml and jazzy/distribution.yaml.  Re-check against a checkout of your own
+#: with ``SDFRIC_ROSDISTRO=/path/to/rosdistro pytest test/test_packaging.py``.
+ROSDEP_KEYS = {"python3-numpy", "python3-scipy", "python3-matplotlib", "python3-yaml", "python3-pytest"}
+NOT_ROSDEP_KEYS = {"python3-zstandard", "python3-mcap", "python3-lz4", "python3-rosbags", "python3-mcap-ros2"}
+JAZZY_PACKAGES = {"rclpy", "rcl_interfaces", "lifecycle_msgs", "builtin_interfaces", "std_msgs", "std_srvs",
+                  "sensor_msgs", "rosgraph_msgs", "diagnostic_msgs", "launch", "launch_ros"}
+
+
+def _all_depends() -> set[str]:
+    return set().union(*_depends().values())
+
+
+def test_every_dependency_is_a_rosdep_key_or_a_jazzy_package():
+    deps = _all_depends()
+    assert not deps & NOT_ROSDEP_KEYS
+    unknown = deps - ROSDEP_KEYS - JAZZY_PACKAGES
+    assert not unknown, f"not checked against rosdistro: {sorted(unknown)}"
+
+
+def test_dependencies_against_a_rosdistro_checkout():
+    import os
+
+    import pytest
+    import yaml
+    root = os.environ.get("SDFRIC_ROSDISTRO")
+    if not root:
+        pytest.skip("set SDFRIC_ROSDISTRO to a rosdistro checkout to check against it")
+    from pathlib import Path
+    keys = {**yaml.safe_load((Path(root) / "rosdep/python.yaml").read_text()),
+            **yaml.safe_load((Path(root) / "rosdep/base.yaml").read_text())}
+    dist = yaml.safe_load((Path(root) / "jazzy/distribution.yaml").read_text())
+    packages = set()
+    for name, repo in dist["repositories"].items():
+        release = repo.get("release") or {}
+        packages |= set(release.get("packages") or ([name] if release else []))
+    for dep in _all_depends():
+        assert dep in keys or dep in packages, dep
+    assert not NOT_ROSDEP_KEYS & set(keys)

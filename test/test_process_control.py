@@ -30,38 +30,24 @@ def _wait_for_process(collector: harness.Collector, proc: harness.Proc, timeout:
                                 [proc])
 
 
-def test_sigint_and_sigterm_stop_every_node_within_a_second_under_load(domain, tmp_path):
-    """Each node, SIGINT and SIGTERM twice each, while the loop runs and two busy processes load the 2 cores."""
-    burners = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]
-    env = harness.ros_env(domain)
-    collector = harness.Collector(domain, states=False)
-    argv = {n: harness.node_command(n, [CONFIG / "sdfric.yaml"], {"sim_duration": 0.0}) for n in
-            ("plant", "controller", "monitor")}
-    procs = {n: harness.start(n, argv[n], env, tmp_path) for n in argv}
-    stops = []
-    try:
-        assert collector.spin_until(lambda: (_status(collector, "monitor:").get("n_samples") or 0) > 50, 120,
-                                    list(procs.values())), [p.output()[-500:] for p in procs.values()]
-        for trial in range(2):
-            for name in ("controller", "plant", "monitor"):
-                for sig in (signal.SIGINT, signal.SIGTERM):
-                    proc = procs[name]
-                    seconds = proc.terminate(sig, timeout=10.0)
-                    out = proc.output()
-                    stops.append((name, sig.name, seconds))
-                    assert seconds < 1.0, (name, sig.name, seconds)
-                    assert proc.popen.returncode == 0, (name, sig.name, out[-1000:])
-                    assert "Traceback" not in out and "FATAL" not in out, (name, sig.name, out[-1000:])
-                    procs[name] = harness.start(name, argv[name], env, tmp_path / f"{name}_{trial}_{sig.name}")
-                    assert _wait_for_process(collector, procs[name]), procs[name].output()[-1000:]
-    finally:
-        for b in burners:
-            b.kill()
-            b.wait()
-        for p in procs.values():
-            p.terminate(signal.SIGKILL)
-        collector.close()
-    assert len(stops) == 12
+def test_sigint_and_sigterm_stop_every_node_within_a_second_under_load(tmp_path):
+    """Each node, SIGINT and SIGTERM twice each, while the loop runs and two busy processes load the 2 cores
+    (sim mode; realtime below).  ``sdfric bench signals`` does 20 of each."""
+    with harness.CpuLoad(2):
+        stops = harness.signal_stops([CONFIG / "sdfric.yaml"], 2, log_dir=tmp_path)
+    assert len(stops) == 12 and {s.node for s in stops} == {"plant", "controller", "monitor"}
+    for s in stops:
+        assert s.seconds < 1.0, (s.node, s.signal, s.seconds)
+        assert s.returncode == 0, (s.node, s.signal, s.log[-1000:])
+        assert s.clean, (s.node, s.signal, s.log[-1000:])
+
+
+def test_signals_stop_every_node_in_realtime_mode(tmp_path):
+    with harness.CpuLoad(2):
+        stops = harness.signal_stops([CONFIG / "sdfric.yaml"], 1, log_dir=tmp_path, time_mode="realtime")
+    assert len(stops) == 6
+    assert all(s.ok for s in stops), [(s.node, s.signal, s.seconds, s.returncode, s.log[-500:])
+                                      for s in stops if not s.ok]
 
 
 def _run(*argv: str, env: dict | None = None, timeout: float = 120) -> subprocess.CompletedProcess:

@@ -60,7 +60,7 @@ from sdfric_ros.core.diagnostics import to_text
 from sdfric_ros.core.errors import BagError, BagWriteError
 
 __all__ = ["BagWriter", "new_bag_dir", "write_trajectory_bag", "MIN_SPLIT_SIZE", "DEFAULT_CACHE_SIZE",
-           "MESSAGES_LOST"]
+           "MESSAGES_LOST", "Opener"]
 
 
 def new_bag_dir(parent: Path, name: str | None) -> Path:
@@ -131,6 +131,14 @@ MIN_SPLIT_SIZE = 86016
 DEFAULT_CACHE_SIZE = 100 * 1024 * 1024
 
 
+#: How a bag file is opened: a new binary file at ``path`` (never an existing one).
+Opener = Callable[[Path], BinaryIO]
+
+
+def _exclusive_open(path: Path) -> BinaryIO:
+    return open(path, "xb")
+
+
 class _Files:
     """The MCAP files of one bag (on the writer thread): the open one, the closed ones, splitting.
 
@@ -140,8 +148,8 @@ class _Files:
     """
 
     def __init__(self, bag: Path, compression: str, chunk_size: int, max_size: int, max_duration_ns: int,
-                 first: BinaryIO, metadata_yaml: Callable[[], str]) -> None:
-        self.bag, self.compression, self.chunk_size = bag, compression, chunk_size
+                 first: BinaryIO, metadata_yaml: Callable[[], str], opener: "Opener") -> None:
+        self.bag, self.compression, self.chunk_size, self.opener = bag, compression, chunk_size, opener
         self.max_size, self.max_duration_ns = max_size, max_duration_ns
         self.metadata_yaml = metadata_yaml  # the YAML of each file's rosbag2 metadata record, at its close
         self.closed: list[FileRecord] = []
@@ -186,7 +194,7 @@ class _Files:
 
     def split(self) -> None:
         self.close()
-        self._open(open(self.bag / f"{self.bag.name}_{len(self.closed)}.mcap", "xb"), len(self.closed))
+        self._open(self.opener(self.bag / f"{self.bag.name}_{len(self.closed)}.mcap"), len(self.closed))
 
     def close(self) -> None:
         """Close the open file with its summary; it joins :attr:`closed`."""
@@ -242,6 +250,9 @@ class BagWriter:
     on_error : callable, optional
         Called once, from the writer thread, with the :class:`BagWriteError` when writing fails
         (disk full...); later writes are dropped and counted in :attr:`dropped`.
+    opener : callable, optional
+        ``opener(path) -> binary file`` for each new MCAP file (default: ``open(path, "xb")``); e.g.
+        a rate-limited file standing in for a slow disk (``sdfric bench disk``).
 
     Raises
     ------
@@ -256,7 +267,8 @@ class BagWriter:
     def __init__(self, bag_dir: str | os.PathLike, *, name: str | None = None, compression: str = "zstd",
                  chunk_size: int = 1024 * 1024, flush_period: float = 1.0, max_bag_size: int = 0,
                  max_bag_duration: float = 0.0, max_cache_size: int = DEFAULT_CACHE_SIZE,
-                 on_error: Callable[[BagWriteError], None] | None = None) -> None:
+                 on_error: Callable[[BagWriteError], None] | None = None, opener: "Opener | None" = None) -> None:
+        opener = opener or _exclusive_open
         _check_settings(compression, chunk_size, flush_period, max_bag_size, max_bag_duration, max_cache_size)
         parent = Path(bag_dir)
         if parent.exists() and not parent.is_dir():
@@ -264,7 +276,7 @@ class BagWriter:
         try:
             parent.mkdir(parents=True, exist_ok=True)
             self.path: Path = new_bag_dir(parent, name)
-            fh = open(self.path / f"{self.path.name}_0.mcap", "xb")
+            fh = opener(self.path / f"{self.path.name}_0.mcap")
         except OSError as exc:
             raise BagError(f"bag_dir {str(parent)!r} cannot be written: {exc.strerror or exc}") from None
         self.compression = compression
@@ -282,7 +294,7 @@ class BagWriter:
         self._queue: queue.SimpleQueue[_Item] = queue.SimpleQueue()
         self._closed = False
         self._files = _Files(self.path, compression, chunk_size, int(max_bag_size),
-                             int(round(float(max_bag_duration) * 1e9)), fh, self._record_metadata)
+                             int(round(float(max_bag_duration) * 1e9)), fh, self._record_metadata, opener)
         self._thread = threading.Thread(target=self._run, name=f"bag-writer:{self.path.name}", daemon=True)
         self._thread.start()
 

@@ -4,6 +4,10 @@
 ``chart``  the 200 x 200 simulated chart, batch vs scalar simulator
 ``bag``    bag record/analyze throughput vs rosbags
 ``ros``    the node loop vs raw rclpy, realtime timer periods
+``signals``  20 SIGINT + 20 SIGTERM to each node under load
+``soak``   1,000,000 lockstep samples: memory and rate of the three nodes
+``realtime``  10 minutes in realtime at tau = 1 ms
+``disk``   the recorder at 10x the loop's rate onto a throttled disk
 """
 
 from __future__ import annotations
@@ -18,6 +22,11 @@ SUITES: dict[str, tuple[str, str, str]] = {
     "chart": ("chart", "bench_chart", "Simulated chart: batch vs scalar simulator (`sdfric bench chart`)"),
     "bag": ("bag", "bench_bag", "Bag record and analyze throughput vs rosbags (`sdfric bench bag`)"),
     "ros": ("ros", "bench_ros", "ROS 2 loop: lockstep vs raw rclpy, realtime timer periods (`sdfric bench ros`)"),
+    "signals": ("signals", "bench_signals", "Signals: 20 SIGINT and 20 SIGTERM per node under load "
+                "(`sdfric bench signals`)"),
+    "soak": ("soak", "bench_soak", "Soak: 1,000,000 lockstep samples (`sdfric bench soak`)"),
+    "realtime": ("realtime", "bench_realtime", "Realtime: 10 minutes at tau = 1 ms (`sdfric bench realtime`)"),
+    "disk": ("disk", "bench_disk", "Recorder onto a throttled disk (`sdfric bench disk`)"),
 }
 
 

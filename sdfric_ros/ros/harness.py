@@ -115,6 +115,100 @@ class Proc:
         return time.monotonic() - t0
 
 
+def rss_bytes(pid: int) -> int | None:
+    """The resident set size of a live process [bytes] (Linux ``/proc``), None once it is gone."""
+    try:
+        with open(f"/proc/{pid}/status") as fh:
+            for line in fh:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        return None
+    return None
+
+
+class CpuLoad:
+    """``n`` busy processes competing for the cores while the context is open (tests and benchmarks)."""
+
+    def __init__(self, n: int = 2) -> None:
+        self.n = n
+        self.procs: list[subprocess.Popen] = []
+
+    def __enter__(self) -> "CpuLoad":
+        self.procs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(self.n)]
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for p in self.procs:
+            p.kill()
+            p.wait()
+
+
+@dataclass
+class Stop:
+    """One signal sent to one running node and how it ended."""
+
+    node: str
+    signal: str
+    time_mode: str
+    seconds: float  # from the signal to the exit
+    returncode: int | None
+    clean: bool  # no traceback, no FATAL in its log
+    log: str
+
+    @property
+    def ok(self) -> bool:
+        return self.seconds < 1.0 and self.returncode == 0 and self.clean
+
+
+def signal_stops(params_files: Sequence[str | Path], rounds: int, *, log_dir: str | Path,
+                 time_mode: str = "sim", nodes: Sequence[str] = ("controller", "plant", "monitor"),
+                 signals: Sequence[int] = (signal.SIGINT, signal.SIGTERM), timeout: float = 120.0) -> list[Stop]:
+    """Stop each running node ``rounds`` times with each of ``signals`` while the loop runs; every stop.
+
+    The three nodes run (sim mode with an endless ``sim_duration``, or realtime); each signal goes
+    to one node once the monitor has seen 50 samples (or, for a restarted node, once a status from
+    its new pid arrived), and the node is started again for the next one.
+    """
+    log_dir = Path(log_dir)
+    stops: list[Stop] = []
+    with allocate_domain() as domain:
+        env = ros_env(domain.id)
+        collector = Collector(domain.id, states=False)
+        over = {"time_mode": time_mode, **({"sim_duration": 0.0} if time_mode == "sim" else {})}
+        argv = {n: node_command(n, params_files, over) for n in ("plant", "controller", "monitor")}
+        procs = {n: start(n, argv[n], env, log_dir) for n in argv}
+
+        def status(prefix: str) -> dict:
+            return next((v for k, v in collector.status.items() if k.startswith(prefix)), {})
+
+        try:
+            if not collector.spin_until(lambda: (status("monitor:").get("n_samples") or 0) > 50, timeout,
+                                        list(procs.values())):
+                raise RuntimeError("the loop did not start: " + " | ".join(p.output()[-300:]
+                                                                          for p in procs.values()))
+            for k in range(rounds):
+                for name in nodes:
+                    for sig in signals:
+                        proc = procs[name]
+                        seconds = proc.terminate(sig, timeout=10.0)
+                        out = proc.output()
+                        stops.append(Stop(name, signal.Signals(sig).name, time_mode, seconds, proc.popen.returncode,
+                                          "Traceback" not in out and "FATAL" not in out, out))
+                        new = start(name, argv[name], env, log_dir / f"{name}_{k}_{signal.Signals(sig).name}")
+                        procs[name] = new
+                        pid = new.popen.pid
+                        if not collector.spin_until(lambda: any(st.get("pid") == pid
+                                                                for st in collector.status.values()),
+                                                    timeout, [new]):
+                            raise RuntimeError(f"{name} did not start again: {new.output()[-300:]}")
+        finally:
+            for p in procs.values():
+                p.terminate(signal.SIGKILL)
+            collector.close()
+    return stops
+
+
 def start(name: str, argv: list[str], env: dict, log_dir: Path) -> Proc:
     """Start one process; stdout and stderr go to ``<log_dir>/<name>.log``."""
     Path(log_dir).mkdir(parents=True, exist_ok=True)
@@ -231,15 +325,17 @@ class LoopRun:
 
 def run_loop(params_files: Sequence[str | Path], duration: float, *, overrides: dict | None = None,
              log_dir: str | Path, timeout: float = 120.0, executables: dict[str, str] | None = None,
-             domain_id: int | None = None, collect_states: bool = True, composed: bool = False) -> LoopRun:
+             domain_id: int | None = None, collect_states: bool = True, composed: bool = False,
+             watch: Callable[[Sequence[Proc], "Collector"], None] | None = None) -> LoopRun:
     """Plant, controller and monitor in sim mode for ``duration`` simulated seconds; collect everything.
 
     The plant waits for the readers of controller and monitor (``wait_for_nodes``) and the
     collector's before sample 0, so every sample from 0 on is seen.  With
     ``collect_states=False`` (the benchmark) the collector only listens to
     /diagnostics and is not a reader of the loop's topics.  With ``composed`` the three
-    nodes run in one process (the ``composed`` executable).  Returns once the plant has
-    finished and the monitor has reported on every sample.
+    nodes run in one process (the ``composed`` executable).  ``watch(procs, collector)`` is called
+    about every 20 ms while the loop runs (the soak benchmark samples memory there).  Returns once
+    the plant has finished and the monitor has reported on every sample.
     """
     log_dir = Path(log_dir)
     log_dir.mkdir(parents=True, exist_ok=True)
@@ -272,6 +368,8 @@ def run_loop(params_files: Sequence[str | Path], duration: float, *, overrides: 
         expected: list[int] = []
 
         def done() -> bool:
+            if watch is not None:
+                watch(procs, collector)
             s = collector.samples
             plant = next((v for k, v in collector.status.items() if k.startswith("plant:")), {})
             if plant.get("finished") and not expected:
@@ -303,10 +401,12 @@ def run_loop(params_files: Sequence[str | Path], duration: float, *, overrides: 
 
 def run_realtime(params_files: Sequence[str | Path], seconds: float, *, overrides: dict | None = None,
                  log_dir: str | Path, nodes: Sequence[str] = ("plant", "controller", "monitor"),
-                 timeout: float = 60.0) -> dict[str, dict]:
+                 timeout: float = 60.0,
+                 watch: Callable[[Sequence[Proc], "Collector"], None] | None = None) -> dict[str, dict]:
     """The nodes in realtime mode for ``seconds`` of wall time after the first command.
 
-    Returns the last status of every node received while all of them were running.
+    ``watch(procs, collector)`` is called about every 20 ms meanwhile.  Returns the last status of
+    every node received while all of them were running.
     """
     log_dir = Path(log_dir)
     log_dir.mkdir(parents=True, exist_ok=True)
@@ -326,7 +426,12 @@ def run_realtime(params_files: Sequence[str | Path], seconds: float, *, override
             if not collector.spin_until(lambda: commands() > 0, timeout, procs):
                 raise RuntimeError("realtime loop did not start: " + " | ".join(p.output()[-300:] for p in procs))
             t_end = time.monotonic() + seconds
-            collector.spin_until(lambda: time.monotonic() >= t_end, seconds + 5, procs)
+
+            def over() -> bool:
+                if watch is not None:
+                    watch(procs, collector)
+                return time.monotonic() >= t_end
+            collector.spin_until(over, seconds + 5, procs)
             snapshot = dict(collector.status)  # before any node stops (a stopped plant makes states stale)
             for p in procs:
                 p.terminate()

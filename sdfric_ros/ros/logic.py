@@ -284,8 +284,9 @@ class MonitorLogic:
     """Envelope estimation on header stamps, beside the theory for the current parameters."""
 
     def __init__(self, disk: DiskParameters, control: ControlParameters, x0: float, velocity_amplitude: float,
-                 hysteresis: float = 1e-6, rest_time: float = 0.05) -> None:
+                 hysteresis: float = 1e-6, rest_time: float = 0.05, on_grid: bool = False) -> None:
         self.hysteresis, self.rest_time = hysteresis, rest_time
+        self.on_grid = on_grid  # sim mode: stamps are j tau, so a skipped j is a lost sample
         self.set_parameters(disk, control, x0, velocity_amplitude)
         self.reset()
 
@@ -302,14 +303,23 @@ class MonitorLogic:
         self.last_x: float | None = None
         self.last_command: float | None = None
         self.n_commands = 0
+        self.samples_missed = 0
 
     def update(self, stamp: int, x: float) -> None:
-        """Feed one sample; ``stamp`` is the header stamp [ns] (never the arrival time)."""
+        """Feed one sample; ``stamp`` is the header stamp [ns] (never the arrival time).
+
+        On the sim-mode grid (``on_grid``) the samples between two consecutive stamps that never
+        arrived are counted in ``samples_missed`` (a reader that lagged too far behind the
+        publisher's history loses samples silently in the middleware otherwise).
+        """
         if self.t0 is None:
             self.t0 = stamp
         if self.last_stamp is not None and stamp <= self.last_stamp:
             self.out_of_order += 1  # repeated (re-sent) or older stamp: the estimator ignores it
             return
+        if self.on_grid and self.last_stamp is not None:
+            tau_ns = self.control.sample_period * 1e9
+            self.samples_missed += max(0, round(stamp / tau_ns) - round(self.last_stamp / tau_ns) - 1)
         self.last_stamp = stamp
         self.last_x = x
         self.estimator.update((stamp - self.t0) * 1e-9, x)
@@ -341,7 +351,7 @@ class MonitorLogic:
             "n_amplitudes": len(e.amplitudes), "n_samples": e.n_samples,
             "t_last": None if self.last_stamp is None or self.t0 is None else (self.last_stamp - self.t0) * 1e-9,
             "last_position": self.last_x, "last_command": self.last_command, "n_commands": self.n_commands,
-            "repeated_stamps": self.out_of_order,
+            "repeated_stamps": self.out_of_order, "samples_missed": self.samples_missed if self.on_grid else None,
             "theory_envelope": th.envelope, "theory_r": finite_or_none(th.r), "theory_c": finite_or_none(th.c),
             "theory_delta": finite_or_none(th.delta),
         }

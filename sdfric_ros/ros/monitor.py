@@ -1,7 +1,8 @@
 """``monitor``: the envelope of the vibration, observed and predicted, on ``/diagnostics``.
 
-Subscribes ``/joint_states`` (picks ``joint_name``) and
-``/effort_controller/commands``; feeds :class:`sdfric_ros.ros.logic.MonitorLogic`
+Subscribes ``/joint_states`` (picks ``joint_name``; the applied torque is the
+state's ``effort``, and only for a driver that leaves it empty does the monitor
+also subscribe ``/effort_controller/commands``); feeds :class:`sdfric_ros.ros.logic.MonitorLogic`
 (the :class:`~sdfric_ros.core.envelope.EnvelopeEstimator` of ``sdfric analyze``)
 with the **header stamps**, never arrival times, so live, replayed and offline
 analysis of the same data agree.  Every ``diagnostic_period`` (steady clock,
@@ -54,7 +55,7 @@ class MonitorNode(ParameterizedNode):
         self._reader = JointReader(self.joint)
         self.mode = self.p("time_mode")
         self.logic = MonitorLogic(*self._theory_inputs(), hysteresis=self.p("hysteresis"),
-                                  rest_time=self.p("rest_time"))
+                                  rest_time=self.p("rest_time"), on_grid=self.mode == "sim")
         self.drops = DropCounter()
         self.command_drops = DropCounter()
         self.add_post_set_parameters_callback(self._on_parameters)
@@ -65,11 +66,16 @@ class MonitorNode(ParameterizedNode):
         self._commands = None
         self.recorder = BagRecorder.from_parameters(self)  # None unless record:=true
         self.joint_state_readers = 1 + int(self.recorder is not None and self.recorder.subscribed("/joint_states"))
-        # raw subscriptions fail under this rclpy wheel's EventsExecutor (see make_executor)
-        self.executor_kind = "single" if self.recorder is not None else None
         self.create_timer(self.p("diagnostic_period"), self._publish_diagnostics, clock=self.steady)
         self.get_logger().info(f"monitor for '{self.joint}' ({self.mode} mode); theory: "
                                f"{self.logic.theory.envelope} envelope")
+
+    def command_readers(self) -> tuple[int, int]:
+        """The recorder's command subscription (if it records them): it must be matched before sample 0."""
+        topic = "/effort_controller/commands"
+        if self.recorder is None or not self.recorder.subscribed(topic):
+            return 0, 0
+        return 1, int(self.recorder.matched_publishers(topic) > 0)
 
     def _theory_inputs(self) -> tuple[DiskParameters, ControlParameters, float, float]:
         disk = DiskParameters(self.p("inertia"), self.p("viscous_damping"), self.p("coulomb_friction"))
@@ -116,6 +122,9 @@ class MonitorNode(ParameterizedNode):
         if self.drops.total or self.command_drops.total:
             level = max(level, WARN)
             message += f"; dropped {self.drops.total} states, {self.command_drops.total} commands"
+        if values.get("samples_missed"):
+            level = max(level, WARN)
+            message += f"; {values['samples_missed']} samples never arrived"
         if self.recorder is not None:
             rec = self.recorder.status()
             if "bag_error" in rec:

@@ -81,10 +81,18 @@ class ParameterizedNode(Node):
     def close(self) -> None:
         """Called once before the node is destroyed (override to publish a last status)."""
 
+    def command_readers(self) -> tuple[int, int]:
+        """``(n, matched)``: the /effort_controller/commands readers this node must see from sample 0 on (a
+        recorder's) and how many of them are matched to a publisher (override; the plant waits for them)."""
+        return 0, 0
+
     def identity(self) -> list[tuple[str, object]]:
-        """The first values of every status: who publishes it (node, pid) and its /joint_states readers."""
+        """The first values of every status: who publishes it (node, pid) and the readers the plant's start-up
+        waits for: its /joint_states readers, its command readers and how many of those are matched."""
+        readers, matched = self.command_readers()
         return [("node", self.get_fully_qualified_name()), ("pid", os.getpid()),
-                ("joint_state_readers", self.joint_state_readers)]
+                ("joint_state_readers", self.joint_state_readers), ("command_readers", readers),
+                ("command_readers_matched", matched)]
 
     def p(self, name: str):
         """The current value of a declared parameter."""

@@ -17,10 +17,12 @@ runs as fast as the middleware allows and reproduces ``simulate()`` sample for
 sample on any load.  Start-up cannot lose the beginning, whatever the start
 order: every node announces in its /diagnostics status how many /joint_states
 readers it made (``joint_state_readers``: the controller 1, the monitor 1, or 2
-when its recorder records the states too); sample 0 is published only once
-every node of ``wait_for_nodes`` has announced, the graph shows all those
-readers, they and ``min_subscribers`` further readers are matched, a command
-publisher is matched, and all of that has held for 0.2 s (a reader matched on
+when its recorder records the states too) and whether its command readers (a
+recorder's) are matched to a command publisher (``command_readers``,
+``command_readers_matched``); sample 0 is published only once every node of
+``wait_for_nodes`` has announced, the graph shows all those readers, they and
+``min_subscribers`` further readers are matched, their command readers are
+matched, a command publisher is matched, and all of that has held for 0.2 s (a reader matched on
 our side may not have matched us yet).  A waiting
 state is re-published unchanged every ``resend_period`` (wall time) until its
 command comes, so a discovery race can neither lose a sample nor deadlock the
@@ -180,6 +182,7 @@ class Lockstep:
         self.resend_period = node.p("resend_period")
         self.wait_for = node_names(node.p("wait_for_nodes"))
         self.announced: dict[str, int] = {}
+        self.commands_unmatched: dict[str, int] = {}  # per node: its command readers not yet matched
         self.waiting_reason: str | None = "start-up"
         self._announcements = node.create_subscription(DiagnosticArray, "/diagnostics", self._on_announcement,
                                                        RELIABLE)
@@ -220,6 +223,9 @@ class Lockstep:
             name, readers = values.get("node"), values.get("joint_state_readers")
             if name and readers and readers.isdigit():
                 self.announced[name] = int(readers)
+                commands, matched = values.get("command_readers", "0"), values.get("command_readers_matched", "0")
+                if commands.isdigit() and matched.isdigit():
+                    self.commands_unmatched[name] = int(commands) - int(matched)
 
     def waiting_for(self) -> str | None:
         """What sample 0 still waits for (None: ready)."""
@@ -237,6 +243,8 @@ class Lockstep:
                 return f"{name} (no status from it yet)"
             if endpoints.get(name, 0) < announced:
                 return f"the {announced} /joint_states readers of {name}"
+            if self.commands_unmatched.get(name, 0) > 0:
+                return f"the /effort_controller/commands reader of {name} to match a command publisher"
             needed += announced
         needed += node.p("min_subscribers")
         if node.pub_state.get_subscription_count() < needed:

@@ -23,6 +23,7 @@ from __future__ import annotations
 import importlib
 import sys
 import threading
+import time
 from typing import Callable, Sequence
 
 from rclpy.node import Node
@@ -30,7 +31,7 @@ from rclpy.node import Node
 from sdfric_ros.bags.interfaces import TOPIC_TYPES
 from sdfric_ros.bags.metadata import RELIABLE as RELIABLE_OFFER
 from sdfric_ros.bags.metadata import QosProfile
-from sdfric_ros.bags.writer import DEFAULT_CACHE_SIZE, BagWriter
+from sdfric_ros.bags.writer import DEFAULT_CACHE_SIZE, BagWriter, Opener
 from sdfric_ros.core.errors import BagError, BagWriteError, SdfricError
 from sdfric_ros.ros.node import ParameterizedNode, startup_checks
 from sdfric_ros.ros.params import DEFAULT_RECORD_TOPICS, RECORDER
@@ -84,7 +85,7 @@ class BagRecorder:
                  compression: str = "zstd", chunk_size: int = 1024 * 1024, flush_period: float = 1.0,
                  max_bag_size: int = 0, max_bag_duration: float = 0.0, max_cache_size: int = DEFAULT_CACHE_SIZE,
                  topic_types: dict[str, str] | None = None, discovery_period: float = 0.5,
-                 on_error: Callable[[SdfricError], None] | None = None) -> None:
+                 on_error: Callable[[SdfricError], None] | None = None, opener: Opener | None = None) -> None:
         self.node = node
         self.on_error = on_error
         self.error: SdfricError | None = None
@@ -100,7 +101,7 @@ class BagRecorder:
             self.writer = BagWriter(bag_dir, compression=compression, chunk_size=chunk_size,
                                     flush_period=flush_period, max_bag_size=max_bag_size,
                                     max_bag_duration=max_bag_duration, max_cache_size=max_cache_size,
-                                    on_error=self._writer_failed)
+                                    on_error=self._writer_failed, opener=opener)
         except BagError as exc:
             self._report(exc)
             return
@@ -149,15 +150,23 @@ class BagRecorder:
         if not self._pending and self._timer is not None:
             self._timer.cancel()
 
-    def _callback(self, topic: str) -> Callable[[bytes, dict], None]:
+    def _callback(self, topic: str) -> Callable[[bytes], None]:
+        """The raw callback of one topic: receive time (the node's clock) as log and publish time.
+
+        The bytes only, no message info: the wheel's EventsExecutor takes raw callbacks of one
+        argument, and receives about 15x faster than the SingleThreadedExecutor (BENCHMARKS.md, disk).
+        """
         writer = self.writer
         clock = self.node.get_clock()
+        # the node's clock: sim time under use_sim_time (set before the recorder is made), else the
+        # system clock, which is what rclpy's ROS clock reads then (without a Time object per message)
+        now_ns = (lambda: clock.now().nanoseconds) if clock.ros_time_is_active else time.time_ns
         received = self.received
 
-        def on_message(data: bytes, info: dict) -> None:
-            now = clock.now().nanoseconds
+        def on_message(data: bytes) -> None:
+            now = now_ns()
             received[topic] += 1
-            writer.write(topic, data, now, info.get("source_timestamp") or now)
+            writer.write(topic, data, now, now)
         return on_message
 
     def record(self, topic: str, msg: object) -> bool:
@@ -186,6 +195,11 @@ class BagRecorder:
     def subscribed(self, topic: str) -> bool:
         """Whether ``topic`` is recorded (its subscription exists)."""
         return topic in self._subs
+
+    def matched_publishers(self, topic: str) -> int:
+        """The publishers matched to the recording subscription of ``topic`` (0 if not subscribed)."""
+        sub = self._subs.get(topic)
+        return sub.get_publisher_count() if sub is not None else 0
 
     @property
     def bag_path(self) -> str | None:
@@ -222,10 +236,9 @@ class BagRecorder:
 class RecorderNode(ParameterizedNode):
     """The standalone recorder: a node that records ``record_topics`` (always) into a new bag under ``bag_dir``."""
 
-    def __init__(self) -> None:
+    def __init__(self, opener: Opener | None = None) -> None:
         super().__init__("bag_recorder", RECORDER)
-        self.recorder = BagRecorder.from_parameters(self, always=True)
-        self.executor_kind = "single"  # raw subscriptions: see sdfric_ros.ros.runtime.make_executor
+        self.recorder = BagRecorder.from_parameters(self, always=True, opener=opener)
         if self.recorder.error is not None:
             raise self.recorder.error
         print(f"bag: {self.recorder.bag_path}", flush=True)

@@ -43,9 +43,9 @@ def make_executor(context=None, kind: str | None = None):
 
     Both are driven by ``spin_once(timeout_sec)`` (the wheel's EventsExecutor.spin()
     busy-loops and ignores signals; its MultiThreadedExecutor starves pub/sub).
-    A node may insist on one (``kind``): the wheel's EventsExecutor fails on raw
-    (serialized) subscriptions with "SystemError: null argument to internal
-    routine", so a recording monitor runs the SingleThreadedExecutor.
+    The wheel's EventsExecutor fails with "SystemError: null argument to internal
+    routine" on a raw (serialized) subscription whose callback also takes the
+    message info, so every raw callback of the package takes the bytes only.
     """
     kind = kind or os.environ.get("SDFRIC_EXECUTOR", "events")
     if kind == "events":
@@ -110,8 +110,7 @@ def run(prog: str, build: Callable[[Sequence[str]], "Node | Sequence[Node]"], ar
         if body is not None:
             code = int(body(nodes[0], stop) or 0)
         else:
-            kinds = {getattr(n, "executor_kind", None) for n in nodes} - {None}
-            executor = make_executor(kind=kinds.pop() if kinds else None)
+            executor = make_executor()
             for node in nodes:
                 executor.add_node(node)
             spin(executor, stop)
