@@ -10,7 +10,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.sdfric-installed
 OUT    ?= out
 
-.PHONY: demo test venv bench figures clean
+.PHONY: demo test venv bench bench-ros figures clean
 
 venv: $(STAMP)
 
@@ -38,6 +38,14 @@ bench: $(STAMP)
 	$(VENV)/bin/sdfric bench sim --markdown BENCHMARKS.md
 	$(VENV)/bin/sdfric bench chart --markdown BENCHMARKS.md
 	$(VENV)/bin/sdfric bench bag --repeat 2 --markdown BENCHMARKS.md
+
+# the ROS suites (about 25 minutes: signals under load, a 1,000,000-sample soak, 10 minutes realtime)
+bench-ros: $(STAMP)
+	$(VENV)/bin/sdfric bench ros --markdown BENCHMARKS.md
+	$(VENV)/bin/sdfric bench signals --markdown BENCHMARKS.md
+	$(VENV)/bin/sdfric bench soak --markdown BENCHMARKS.md
+	$(VENV)/bin/sdfric bench realtime --markdown BENCHMARKS.md
+	$(VENV)/bin/sdfric bench disk --markdown BENCHMARKS.md
 
 # the README's figures: the report's PNGs copied to docs/figures
 figures: $(STAMP)

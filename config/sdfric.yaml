@@ -30,7 +30,9 @@
     resend_period: 0.05       # sim mode: re-publish the waiting state after this [s]
     # monitor
     velocity_amplitude: 32.4593  # describing-function V [rad/s] (Table 1)
-    hysteresis: 1.0e-6        # envelope estimator [rad]
+    hysteresis: 0.0           # envelope estimator [rad]; 0: automatic (8 sigma-hat or 3 encoder counts)
+    noise: -1.0               # position noise sigma [rad]; -1: estimated from the data, 0: noise-free
+    controller_node: /controller  # the theory follows this controller's kp, setpoint, sample_period
     rest_time: 0.05           # envelope estimator [s]
     # recording (monitor; read-only): record:=true writes a new bag under bag_dir per run
     record: false

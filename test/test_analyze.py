@@ -52,7 +52,7 @@ def test_recorded_point_a_gives_the_estimator_verdict_on_the_arrays(point_a, bag
     ref = estimate_envelope(run.t, run.x)
     a = analyze_bag(bag_a)
     assert a.estimate.envelope == ref.envelope == "concave"
-    assert a.estimate.amplitudes == pytest.approx(ref.amplitudes, abs=1e-12)
+    assert a.estimate.amplitudes == pytest.approx(ref.amplitudes, abs=1e-9)  # ns-rounded stamps vs run.t
     assert a.estimate.r == pytest.approx(ref.r, rel=1e-9) and a.estimate.c == pytest.approx(ref.c, rel=1e-9)
     assert a.estimate.t_rest == pytest.approx(ref.t_rest, abs=1e-9)
     assert a.sampling["n_samples"] == run.n_samples and a.sampling["dt_mean"] == pytest.approx(0.002)
@@ -96,11 +96,11 @@ def test_diagnostics_are_read_tolerantly(tmp_path):
 
 def test_recorded_estimator_settings_are_used(tmp_path, point_a):
     _, _, run, _ = point_a
-    coarse = write_trajectory_bag(tmp_path, run.t, run.x, run.v, name="coarse", parameters={"hysteresis": 0.05})
+    coarse = write_trajectory_bag(tmp_path, run.t, run.x, run.v, name="coarse", parameters={"hysteresis_setting": 0.05})
     ref = estimate_envelope(run.t, run.x, hysteresis=0.05)
     a = analyze_bag(coarse)
     assert len(ref.amplitudes) != len(estimate_envelope(run.t, run.x).amplitudes)
-    assert a.estimate.amplitudes == pytest.approx(ref.amplitudes, abs=1e-12)
+    assert a.estimate.amplitudes == pytest.approx(ref.amplitudes, abs=1e-9)  # ns-rounded stamps vs run.t
 
 
 def test_theory_from_config(tmp_path, point_a, capsys):

@@ -97,21 +97,22 @@ def test_rest_and_too_few_cycles():
 
 
 def test_incremental_equals_batch_and_is_readable_midway():
-    amps = map_sequence(0.4, 1.1, 0.04, 12)
-    t, x = trajectory(amps)
+    rng = np.random.default_rng(3)
+    amps = map_sequence(0.3, 1.1, 0.04, 12)
+    t, x = trajectory(amps, rng=rng, noise=1e-4)
     est = EnvelopeEstimator()
-    seen = []
-    for ti, xi in zip(t, x):
-        a = est.update(float(ti), float(xi))
-        if a is not None:
-            seen.append(a)
-            est.estimate()  # cheap to read at any time
+    checkpoints = {150, 333, 401, 777, t.size - 1}
+    for k, (ti, xi) in enumerate(zip(t, x)):
+        est.update(float(ti), float(xi))
+        if k in checkpoints:  # any time: the same as the batch form on the samples so far
+            assert est.estimate() == estimate_envelope(t[:k + 1], x[:k + 1])
     final = est.estimate()
-    assert final == estimate_envelope(t, x)
-    assert len(final.amplitudes) == len(amps)
-    assert seen == list(final.amplitudes[:-1])  # the last one is the final standstill, counted once it lasts
+    assert len(final.amplitudes) == len(amps) and final.envelope == "concave"
     # out-of-order and NaN samples are ignored
-    assert est.update(0.0, 1.0) is None and est.update(1e9, float("nan")) is None
+    n = est.n
+    est.update(0.0, 1.0)
+    est.update(1e9, float("nan"))
+    assert est.n == n and est.rejected == 2 and est.estimate() == final
 
 
 def test_final_standstill_counts_as_the_last_extremum():

@@ -119,12 +119,14 @@ def test_monitor_logic_on_stamps_matches_batch_estimate_and_theory(point, expect
     config = load_config()
     control = config.control(config.point(point))
     run = simulate(config.disk, control, config.initial, 2.0)
-    mon = MonitorLogic(config.disk, control, 0.4, 32.4593)
+    mon = MonitorLogic(config.disk, control, 0.4, 32.4593, noise=0.0)  # exact data (F has three amplitudes)
     for t, x in zip(run.t, run.x):
         mon.update(stamp_ns(float(t)) + 17_000_000_000, float(x))  # absolute stamps: only differences count
         mon.update(stamp_ns(float(t)) + 17_000_000_000, float(x))  # a re-sent sample is ignored
     report, agree = mon.report()
-    batch = estimate_envelope(run.t, run.x)
+    stamps = np.array([stamp_ns(float(t)) for t in run.t], dtype=np.int64)
+    # the times the monitor computes (and analyze)
+    batch = estimate_envelope((stamps - stamps[0]) * 1e-9, run.x, noise=0.0)
     assert report["envelope"] == batch.envelope == expected
     assert report["r"] == pytest.approx(batch.r, rel=1e-9)
     assert report["theory_envelope"] == expected and agree is True

@@ -44,10 +44,12 @@ from sdfric_ros.bags.writer import MESSAGES_LOST
 from sdfric_ros.core.config import load_config
 from sdfric_ros.core.contracts import DECIDED_ENVELOPES, TABLE1_VELOCITY_AMPLITUDE
 from sdfric_ros.core.diagnostics import LOOP_PARAMETERS, TEXT_PARAMETERS, from_text, parameter_key
-from sdfric_ros.core.envelope import EnvelopeEstimate, estimate_envelope
+from sdfric_ros.core.envelope import EnvelopeEstimate, EnvelopeEstimator
 from sdfric_ros.core.errors import BagError, UsageError
+from sdfric_ros.core.identification import Identification, Identifier, with_envelope
 from sdfric_ros.core.parameters import ControlParameters, DiskParameters
-from sdfric_ros.core.point_analysis import analytic, finite_or_none, predicted_envelope
+from sdfric_ros.core.point_analysis import analytic, finite_or_none, margins, predicted_envelope
+from sdfric_ros.core.run_report import identification_keys, run_keys
 
 __all__ = ["DEFAULT_JOINT", "THEORY_INPUTS", "SamplingStatistics", "AnalyzeResult", "BagAnalysis",
            "sampling_statistics", "diagnostics_parameters", "config_parameters", "pick_topic", "theory_of",
@@ -97,6 +99,20 @@ class AnalyzeResult(TypedDict):
     agrees: bool | None
     files: int
     messages_lost: int
+    r_ci: list[float] | None
+    c_ci: list[float] | None
+    q_ci: list[float] | None
+    fc_identified: float | None
+    fc_ci: list[float] | None
+    t_rest_stamp: int | None
+    noise_std: float | None
+    quantum: float | None
+    hysteresis: float | None
+    setpoint_estimated: float | None
+    warnings: list[str]
+    runs: list[dict]
+    identified: dict | None
+    margins: dict | None
 
 
 def sampling_statistics(t: np.ndarray) -> SamplingStatistics:
@@ -233,7 +249,11 @@ def theory_of(params: dict, estimate: EnvelopeEstimate, x_first: float, setpoint
 
 @dataclass
 class BagAnalysis:
-    """Everything ``sdfric analyze`` reports (:meth:`as_dict` is its ``--json``)."""
+    """Everything ``sdfric analyze`` reports (:meth:`as_dict` is its ``--json``).
+
+    ``estimate`` is the first run's (the top level of the JSON); ``runs`` holds every run's estimate,
+    ``theories`` and ``agreements`` theirs.
+    """
 
     path: str
     topic: str
@@ -251,15 +271,30 @@ class BagAnalysis:
     series: JointSeries | None = None
     files: int = 1  #: MCAP files of the bag (a split recording has several)
     messages_lost: int = 0  #: messages the recorder dropped because its cache was full (metadata.yaml)
+    runs: list[EnvelopeEstimate] = field(default_factory=list)
+    theories: list[dict | None] = field(default_factory=list)
+    agreements: list[bool | None] = field(default_factory=list)
+    identification: Identification | None = None  #: with --identify
+    margins: dict | None = None
+    margins_disk: str | None = None  #: "identified" or "configured"
+    t0_ns: int | None = None  #: the first stamp: the runs' times count from it
 
     @property
     def kp(self) -> float | None:
         kp = self.parameters.get("kp")
         return float(kp) if isinstance(kp, float) else None
 
+    def run_dict(self, k: int) -> dict:
+        """One run's keys (:func:`sdfric_ros.core.run_report.run_keys`), its theory and agreement."""
+        out = run_keys(self.runs[k], self.kp, self.t0_ns)
+        out["theory_envelope"] = (self.theories[k] or {}).get("envelope")
+        out["agrees"] = self.agreements[k]
+        return out
+
     def as_dict(self) -> AnalyzeResult:
         e = self.estimate
         kp = self.kp
+        first = run_keys(e, kp, self.t0_ns)
         return {"path": self.path, "topic": self.topic, "joint": self.joint, "n_messages": self.n_messages,
                 "truncated": self.truncated, "truncation": self.truncation or None,
                 "envelope": e.envelope, "r": finite_or_none(e.r), "c": finite_or_none(e.c),
@@ -270,12 +305,23 @@ class BagAnalysis:
                 "n_amplitudes": len(e.amplitudes), "setpoint": self.setpoint, "sampling": self.sampling,
                 "parameters_source": self.parameters_source, "parameters": self.parameters,
                 "theory": self.theory, "agrees": self.agrees, "files": self.files,
-                "messages_lost": self.messages_lost}
+                "messages_lost": self.messages_lost,
+                **{k: first[k] for k in ("r_ci", "c_ci", "q_ci", "fc_identified", "fc_ci", "t_rest_stamp",
+                                         "noise_std", "quantum", "hysteresis", "setpoint_estimated", "warnings")},
+                "runs": [self.run_dict(k) for k in range(len(self.runs))],
+                "identified": None if self.identification is None else identification_keys(self.identification),
+                "margins": None if self.margins is None else {**self.margins, "disk": self.margins_disk}}
+
+
+def _number(params: dict, name: str) -> float | None:
+    value = params.get(name)
+    return float(value) if isinstance(value, float) else None
 
 
 def analyze_bag(path: str | Path, *, topic: str | None = None, joint: str | None = None,
-                config: str | None = None, point: str | None = None) -> BagAnalysis:
-    """Read a bag and estimate the envelope of one joint.
+                config: str | None = None, point: str | None = None, identify: bool = False,
+                hysteresis: float | None = None, noise: float | None = None) -> BagAnalysis:
+    """Read a bag, split it into runs and estimate each run's envelope for one joint.
 
     Parameters
     ----------
@@ -286,6 +332,11 @@ def analyze_bag(path: str | Path, *, topic: str | None = None, joint: str | None
         ``joint_name``, the only joint, or ``disk_joint``).
     config, point : str, optional
         Loop parameters from a config file (they override the recorded ones).
+    identify : bool
+        Also identify m, b, fC from the recorded torque (``effort``) and velocity.
+    hysteresis, noise : float, optional
+        The estimator's reversal hysteresis and position noise [rad] instead of the recorded or
+        configured ones (``hysteresis`` 0 or ``noise`` < 0: estimated from the data).
 
     Returns
     -------
@@ -315,15 +366,72 @@ def analyze_bag(path: str | Path, *, topic: str | None = None, joint: str | None
         raise BagError(f"--joint {joint!r} is not in topic {name!r}: joints "
                        f"{', '.join(joint_names(messages)) or 'none'}")
     setpoint = float(params["setpoint"]) if isinstance(params.get("setpoint"), float) else 0.0
-    # the monitor's estimator settings, when it recorded them, so that both give the same verdict
-    settings = {k: float(params[k]) for k in ("hysteresis", "rest_time")
-                if isinstance(params.get(k), float) and params[k] > 0.0}
-    estimate = estimate_envelope(series.t, series.x, setpoint=setpoint, **settings)
+    # the monitor's estimator settings when it recorded them (or the config's), so that both give the same verdict
+    if hysteresis is None:
+        hysteresis = _number(params, "hysteresis_setting")
+    if noise is None:
+        noise = _number(params, "noise_setting")
+    rest_time = _number(params, "rest_time") or 0.05
+    est = EnvelopeEstimator(setpoint=setpoint, hysteresis=hysteresis if hysteresis and hysteresis > 0 else None,
+                            rest_time=rest_time if rest_time > 0 else 0.05,
+                            noise=noise if noise is not None and noise >= 0.0 else None)
+    times = series.relative_times()
+    ident = Identifier() if identify else None
+    _feed(est, ident, times, series)
+    runs = est.runs()
     sampling = sampling_statistics(series.t)
-    theory, agrees = theory_of(params, estimate, float(series.x[0]), setpoint, sampling["dt_mean"])
+    theories, agreements = [], []
+    x_first = float(series.x[0])
+    for run in runs:
+        theory, agrees = theory_of(params, run, x_first, setpoint, sampling["dt_mean"])
+        theories.append(theory)
+        agreements.append(agrees)
+    estimate = runs[0]
+    identification = None
+    kp, tau = _number(params, "kp"), _number(params, "sample_period")
+    if ident is not None:
+        identification = with_envelope(ident.result(), estimate.r, estimate.r_ci, estimate.delta, estimate.delta_ci,
+                                       kp, tau)
+    margin, margin_disk = _margins(params, estimate, identification, setpoint, x_first)
+    t0 = int(series.stamps[0]) if series.stamps is not None and series.stamps.size else None
     return BagAnalysis(str(bag.path), name, joint, len(messages), bag.truncated, bag.truncation, estimate,
-                       sampling, setpoint, dict(params), source, theory, agrees, series, len(bag.files),
-                       messages_lost(bag))
+                       sampling, setpoint, dict(params), source, theories[0], agreements[0], series, len(bag.files),
+                       messages_lost(bag), runs, theories, agreements, identification, margin, margin_disk, t0)
+
+
+def _feed(est: EnvelopeEstimator, ident: Identifier | None, times: np.ndarray, series: JointSeries) -> None:
+    """The samples in order into the estimator (and the identifier, which never spans two runs)."""
+    if ident is None:
+        est.update_many(times.tolist(), series.x.tolist())
+        return
+    runs = est.n_runs
+    update = est.update
+    for t, x, v, u in zip(times.tolist(), series.x.tolist(), series.v.tolist(), series.effort.tolist()):
+        update(t, x)
+        if est.n_runs != runs:
+            runs = est.n_runs
+            ident.break_run()
+        ident.update(t, x, v, u)
+
+
+def _margins(params: dict, estimate: EnvelopeEstimate, ident: Identification | None, setpoint: float,
+             x_first: float) -> tuple[dict | None, str | None]:
+    """The margins of the identified disk (when identified) or the configured one, at the recorded (tau, kp)."""
+    kp, tau = _number(params, "kp"), _number(params, "sample_period")
+    if kp is None or tau is None or kp <= 0.0:
+        return None, None
+    disk, which = None, None
+    if ident is not None and ident.identified and ident.inertia > 0.0 and (ident.viscous_damping or 0.0) >= 0.0 \
+            and (ident.coulomb_friction or 0.0) >= 0.0:
+        disk, which = DiskParameters(ident.inertia, ident.viscous_damping, ident.coulomb_friction), "identified"
+    elif all(isinstance(params.get(k), float) for k in ("inertia", "viscous_damping", "coulomb_friction")):
+        disk = DiskParameters(params["inertia"], params["viscous_damping"], params["coulomb_friction"])
+        which = "configured"
+    if disk is None:
+        return None, None
+    first = estimate.amplitudes[0] if estimate.amplitudes else x_first - setpoint
+    v_amp = _number(params, "velocity_amplitude") or TABLE1_VELOCITY_AMPLITUDE
+    return dict(margins(disk, ControlParameters(tau, kp, setpoint), first, v_amp)), which
 
 
 def messages_lost(bag: BagContents) -> int:

@@ -58,6 +58,13 @@ class JointSeries:
     v: np.ndarray  #: velocities [rad/s]
     effort: np.ndarray  #: efforts [N m] (the applied torque, for the plant and ros2_control drivers)
     skipped: int = 0  #: messages without this joint, or malformed
+    stamps: np.ndarray | None = None  #: header stamps [ns] (int64), exact
+
+    def relative_times(self) -> np.ndarray:
+        """Seconds since the first stamp, from the integer stamps (what the monitor computes live)."""
+        if self.stamps is None or self.stamps.size == 0:
+            return self.t - (self.t[0] if self.t.size else 0.0)
+        return (self.stamps - self.stamps[0]) * 1e-9
 
 
 def stamp_parts(t: float) -> tuple[int, int]:
@@ -423,6 +430,7 @@ def joint_series(messages: Sequence[tuple[int, bytes]], joint: str) -> JointSeri
     """
     n = len(messages)
     ts, xs, vs, es = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    ns = np.empty(n, dtype=np.int64)
     k = skipped = 0
     reader = JointReader(joint)
     read = reader.read
@@ -438,11 +446,12 @@ def joint_series(messages: Sequence[tuple[int, bytes]], joint: str) -> JointSeri
             continue
         sec, nsec = divmod(r.stamp_ns, 1_000_000_000)
         ts[k] = sec + nsec * 1e-9
+        ns[k] = r.stamp_ns
         xs[k] = r.position
         vs[k] = nan if r.velocity is None else r.velocity
         es[k] = nan if r.effort is None else r.effort
         k += 1
-    return JointSeries(ts[:k], xs[:k], vs[:k], es[:k], skipped)
+    return JointSeries(ts[:k], xs[:k], vs[:k], es[:k], skipped, ns[:k])
 
 
 def joint_names(messages: Sequence[tuple[int, bytes]], limit: int = 50) -> list[str]:

@@ -43,13 +43,13 @@ def history(config: Config, point: Point, *, duration: float | None = None) -> H
     control = config.control(point)
     duration = config.duration if duration is None else duration
     run = simulate(config.disk, control, config.initial, duration)
-    env = estimate_envelope(run.t, run.x, setpoint=config.setpoint)
+    env = estimate_envelope(run.t, run.x, setpoint=config.setpoint, noise=0.0)
     x0 = config.initial.position - config.setpoint
     v_amp = velocity_amplitude(config.disk, point.kp, x0, config.velocity_amplitude)
     eff_run = eff_env = None
     if v_amp:
         eff_run = simulate(stability.effective_disk(config.disk, v_amp), control, config.initial, duration)
-        eff_env = estimate_envelope(eff_run.t, eff_run.x, setpoint=config.setpoint)
+        eff_env = estimate_envelope(eff_run.t, eff_run.x, setpoint=config.setpoint, noise=0.0)
     delta = config.disk.coulomb_friction / point.kp if point.kp > 0 else math.inf
     return History(point, run, eff_run, env, eff_env, v_amp, delta)
 
@@ -61,7 +61,7 @@ def fitted_envelope(env: EnvelopeEstimate) -> tuple[np.ndarray, np.ndarray] | No
     a = [env.amplitudes[0]]
     for _ in env.amplitudes[1:]:
         a.append(env.r * a[-1] - env.c)
-    return np.asarray(env.amplitude_times), np.asarray(a)
+    return np.asarray(env.amplitude_times) + env.t_start, np.asarray(a)
 
 
 def _dense(run: SimulationResult, n: int = 4000) -> tuple[np.ndarray, np.ndarray]:
@@ -86,6 +86,7 @@ def draw_envelope(ax, t: np.ndarray, x: np.ndarray, env: EnvelopeEstimate, setpo
     fit = fitted_envelope(env)
     if fit is None:
         return
+    setpoint = env.setpoint  # the centre the amplitudes were measured about (the data's, on a mismatch)
     tk, ak = fit
     first_x = float(np.interp(tk[0], t, x)) - setpoint
     signs = (1.0 if first_x >= 0 else -1.0) * (-1.0) ** np.arange(tk.size)
@@ -165,7 +166,7 @@ def figure_bag_history(t: np.ndarray, x: np.ndarray, env: EnvelopeEstimate, setp
     ax.plot(t, x, lw=0.8, color=BLUE, label=label)
     draw_envelope(ax, t, x, env, setpoint)
     ax.axhline(setpoint, color="0.6", lw=0.5)
-    ax.set_xlabel("header stamp [s]")
+    ax.set_xlabel("time since the first header stamp [s]")
     ax.set_ylabel("angle [rad]")
     ax.set_title(title)
     ax.grid(True, alpha=0.3)

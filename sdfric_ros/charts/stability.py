@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 from matplotlib.colors import ListedColormap
@@ -49,7 +49,8 @@ from sdfric_ros.core.batch import BATCH_OUTCOMES
 from sdfric_ros.core.config import Config
 from sdfric_ros.core.errors import ParameterError
 
-__all__ = ["KINDS", "Chart", "chart_dimensionless", "chart_dimensional", "chart_simulated", "make_chart"]
+__all__ = ["KINDS", "Chart", "chart_dimensionless", "chart_dimensional", "chart_operating_point", "chart_simulated",
+           "make_chart"]
 
 SIM_COLOURS = {"rest": "#b9e4b0", "growing": "#f4a6a6", "undecided": "#c8c8c8"}
 
@@ -174,6 +175,31 @@ def chart_dimensional(config: Config, *, tau_max: float | None = None, kp_max: f
     _draw_points(ax, config)
     _dimensional_axes(ax, _disk_text(config), tau_hi, kp_hi,
                       "Fig. 4: stability chart with viscous damping and dry friction")
+    ax.legend(loc="upper right", fontsize=9, framealpha=0.92)
+    fig.tight_layout()
+    return Chart(KINDS[2], fig, curves)
+
+
+def chart_operating_point(config: Config, alternatives: Sequence[Config] = (), *, title: str,
+                          width: int = 1000, height: int = 700, n: int = 300) -> Chart:
+    """Fig. 4 of one disk with its operating point(s) (the config's points) and the uncertainty of the disk.
+
+    ``alternatives`` are the same chart's disk at the ends of its 95 % intervals (an identified disk):
+    their frictionless and Eq. 24 limits are drawn thin and dashed around the central ones.
+    """
+    tau_hi, kp_hi = default_ranges(config)
+    tau = np.linspace(tau_hi / n, tau_hi, n)
+    curves = dimensional_curves(config, tau)
+    fig = new_figure(width, height)
+    ax = fig.add_subplot(1, 1, 1)
+    _draw_boundaries(ax, curves, config, fill=True)
+    for k, alt in enumerate(alternatives):
+        c = dimensional_curves(alt, tau)
+        label = "limits at the ends of the disk's 95 % intervals" if k == 0 else None
+        ax.plot(tau * 1e3, c["kp_frictionless_Nm_per_rad"], color="k", lw=0.8, ls=":", label=label)
+        ax.plot(tau * 1e3, c["kp_eq24_Nm_per_rad"], color=GREEN, lw=0.8, ls=":")
+    _draw_points(ax, config, colour="C3")
+    _dimensional_axes(ax, _disk_text(config), tau_hi, kp_hi, title)
     ax.legend(loc="upper right", fontsize=9, framealpha=0.92)
     fig.tight_layout()
     return Chart(KINDS[2], fig, curves)

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from sdfric_ros.bags.analysis import THEORY_INPUTS, BagAnalysis, analyze_bag
-from sdfric_ros.cli.common import print_json
+from sdfric_ros.cli.common import print_json, real
 from sdfric_ros.core.formatting import format_value
 
 __all__ = ["register", "format_report"]
@@ -35,13 +35,24 @@ def format_report(a: BagAnalysis) -> str:
         f"sampling: {s['n_samples']} samples, dt mean {_f(s['dt_mean'], 's')}, min {_f(s['dt_min'], 's')}, "
         f"max {_f(s['dt_max'], 's')}, jitter (std) {_f(s['dt_jitter'], 's')}"
         + (f", {s['non_increasing']} non-increasing stamps" if s["non_increasing"] else ""),
-        f"envelope: {d['envelope']}  r = {_f(d['r'])}  c = {_f(d['c'], 'rad')}  q = {_f(d['q'])}  "
-        f"({d['n_amplitudes']} half-cycle amplitudes, setpoint {a.setpoint:g} rad)",
+        f"envelope: {d['envelope']}  r = {_f(d['r'])} {_ci(d['r_ci'])}  c = {_f(d['c'], 'rad')} {_ci(d['c_ci'])}  "
+        f"q = {_f(d['q'])} {_ci(d['q_ci'])}  ({d['n_amplitudes']} half-cycle amplitudes, setpoint {a.setpoint:g} rad)",
+        f"measurement: noise sigma {_f(d['noise_std'], 'rad')}, encoder step {_f(d['quantum'] or None, 'rad')}, "
+        f"hysteresis {_f(d['hysteresis'], 'rad')}; data centre {_f(d['setpoint_estimated'], 'rad')}",
         f"limit-cycle amplitude c/(r-1): {_f(d['limit_cycle_amplitude'], 'rad')}",
-        f"identified Delta = c/(1+r): {_f(d['delta'], 'rad')}; fC = kp Delta: {_f(d['fc'], 'N m')}"
+        f"identified Delta = c/(1+r): {_f(d['delta'], 'rad')}; fC = kp Delta: {_f(d['fc'], 'N m')} {_ci(d['fc_ci'])}"
         + (f" (kp = {a.kp:g} N m/rad)" if a.kp is not None else " (kp unknown: give --config or record diagnostics)"),
-        f"rest: t_rest = {_f(d['t_rest'], 's')}, x_rest = {_f(d['x_rest'], 'rad')}",
+        f"rest: t_rest = {_f(d['t_rest'], 's')} after the run's start, x_rest = {_f(d['x_rest'], 'rad')}",
     ]
+    lines += [f"WARNING: {w}" for w in d["warnings"]]
+    if len(a.runs) > 1:
+        lines.append(f"runs: {len(a.runs)} (a reset or a new motion after a rest starts one); the lines above are "
+                     "run 0")
+        for run in d["runs"]:
+            lines.append(f"  run {run['run']}: from t = {_f(run['t_start'], 's')}, {run['n_run_samples']} samples, "
+                         f"envelope {run['envelope']}, r = {_f(run['r'])}, fC = {_f(run['fc_identified'], 'N m')}, "
+                         f"t_rest = {_f(run['t_rest'], 's')}, theory {run['theory_envelope']}, agrees "
+                         f"{ {True: 'yes', False: 'NO', None: 'undecided'}[run['agrees']] }, ended by {run['end']}")
     if a.theory is None:
         lines.append(f"theory: not computed (needs {', '.join(THEORY_INPUTS)} from the bag's /diagnostics or "
                      "--config)")
@@ -53,16 +64,74 @@ def format_report(a: BagAnalysis) -> str:
                      f"coulomb_stable {_f(th['coulomb_stable'])}, x0_cr {_f(th['x0_cr'])}")
         lines.append(f"theory envelope: {th['envelope']}  r = {_f(th['r'])}  c = {_f(th['c'], 'rad')}  "
                      f"Delta = {_f(th['delta'], 'rad')}")
-        verdict = {True: "yes", False: "NO", None: "undecided (too few cycles or at rest)"}[a.agrees]
+        verdict = {True: "yes", False: "NO", None: "undecided (too few cycles, at rest, or q's 95 % interval spans a "
+                                                   "class limit)"}[a.agrees]
         lines.append(f"agrees with theory: {verdict}")
+    ident = d["identified"]
+    if ident is not None:
+        if ident["inertia"] is None:
+            lines.append("identification: " + "; ".join(ident["notes"]))
+        else:
+            lines.append(f"identified disk ({ident['n_intervals']} slip chunks): m = {_f(ident['inertia'], 'kg m^2')} "
+                         f"{_ci(ident['inertia_ci'])}, b = {_f(ident['viscous_damping'], 'N m s')} "
+                         f"{_ci(ident['viscous_damping_ci'])}, fC = {_f(ident['coulomb_friction'], 'N m')} "
+                         f"{_ci(ident['coulomb_friction_ci'])}")
+            lines += [f"  {note}" for note in ident["notes"]]
+    m = d["margins"]
+    if m is not None:
+        lines.append(f"margins ({m['disk']} disk): kp/kp_max = {_f(m['kp_over_kp_max'])}, kp/kp_cr = "
+                     f"{_f(m['kp_over_kp_cr'])}, describing function stable {_f(m['df_stable'])}, largest safe kp "
+                     f"{_f(m['kp_safe'], 'N m/rad')}, largest safe tau {_f(m['tau_safe'], 's')}, predicted envelope "
+                     f"{m['envelope']}")
     return "\n".join(lines)
+
+
+def _ci(iv: list[float] | None) -> str:
+    return "" if iv is None else f"[95 %: {_f(iv[0])} .. {_f(iv[1])}]"
+
+
+def _chart(a: BagAnalysis, path: str) -> None:
+    """Fig. 4 of the identified (or configured) disk with this run's operating point and the disk's intervals."""
+    from sdfric_ros.charts.figure import save_figure
+    from sdfric_ros.charts.stability import chart_operating_point
+    from sdfric_ros.core.config import Config, Point
+    from sdfric_ros.core.errors import UsageError
+    from sdfric_ros.core.parameters import DiskParameters, InitialState
+    p = a.parameters
+    kp, tau = a.kp, p.get("sample_period")
+    if kp is None or not isinstance(tau, float):
+        raise UsageError("--chart needs kp and sample_period (the bag's /diagnostics or --config)")
+    first = a.estimate.amplitudes[0] if a.estimate.amplitudes else float(a.series.x[0]) - a.setpoint
+    ident = a.identification
+    alternatives: list = []
+    if a.margins_disk == "identified" and ident is not None:
+        disk = DiskParameters(ident.inertia, ident.viscous_damping, ident.coulomb_friction)
+        for b in (ident.viscous_damping_ci or (ident.viscous_damping,) * 2):
+            for fc in (ident.coulomb_friction_ci or (ident.coulomb_friction,) * 2):
+                alternatives.append(DiskParameters(ident.inertia, max(b, 0.0), max(fc, 0.0)))
+        which = "identified"
+    elif all(isinstance(p.get(k), float) for k in ("inertia", "viscous_damping", "coulomb_friction")):
+        disk = DiskParameters(p["inertia"], p["viscous_damping"], p["coulomb_friction"])
+        which = "configured"
+    else:
+        raise UsageError("--chart needs the disk: --identify with torque and velocity in the bag, or inertia, "
+                         "viscous_damping, coulomb_friction from the bag's /diagnostics or --config")
+    v_amp = p.get("velocity_amplitude") if isinstance(p.get("velocity_amplitude"), float) else 32.4593
+
+    def config(d: DiskParameters) -> Config:
+        return Config(d, InitialState(a.setpoint + abs(first), 0.0), {"run": Point("run", float(tau), float(kp))},
+                      a.setpoint, velocity_amplitude=v_amp, source=a.path)
+    chart = chart_operating_point(config(disk), [config(d) for d in alternatives],
+                                  title=f"{Path(a.path).name}: the {which} disk and this run's operating point")
+    from sdfric_ros.charts.figure import PLOT_FORMATS
+    save_figure(chart.figure, path, "--chart", PLOT_FORMATS)
 
 
 def _plot(a: BagAnalysis, path: str) -> None:
     from sdfric_ros.charts.figure import PLOT_FORMATS, save_figure
     from sdfric_ros.charts.histories import figure_bag_history
     title = f"{Path(a.path).name}: {a.topic}" + (" (truncated)" if a.truncated else "")
-    fig = figure_bag_history(a.series.t, a.series.x, a.estimate, a.setpoint, title=title,
+    fig = figure_bag_history(a.series.relative_times(), a.series.x, a.estimate, a.setpoint, title=title,
                              label=f"{a.joint} position")
     save_figure(fig, path, "--plot", PLOT_FORMATS)
 
@@ -71,15 +140,22 @@ def run_analyze(args: argparse.Namespace) -> int:
     if args.plot:
         from sdfric_ros.charts.figure import PLOT_FORMATS, check_output
         check_output(args.plot, "--plot", PLOT_FORMATS)
-    a = analyze_bag(args.bag, topic=args.topic, joint=args.joint, config=args.config, point=args.point)
+    if args.chart:
+        from sdfric_ros.charts.figure import PLOT_FORMATS, check_output
+        check_output(args.chart, "--chart", PLOT_FORMATS)
+    a = analyze_bag(args.bag, topic=args.topic, joint=args.joint, config=args.config, point=args.point,
+                    identify=args.identify, hysteresis=args.hysteresis, noise=args.noise)
     if args.plot:
         _plot(a, args.plot)
+    if args.chart:
+        _chart(a, args.chart)
     if args.json:
         print_json(a.as_dict())
     else:
         print(format_report(a))
-        if args.plot:
-            print(f"wrote {args.plot}")
+        for path in (args.plot, args.chart):
+            if path:
+                print(f"wrote {path}")
     return 0
 
 
@@ -93,4 +169,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--point", metavar="NAME", help="with a multi-point --config: which point")
     p.add_argument("--json", action="store_true")
     p.add_argument("--plot", metavar="FILE", help="time history with the fitted envelope (PNG, SVG, PDF)")
+    p.add_argument("--identify", action="store_true",
+                   help="identify m, b, fC from the recorded torque (effort) and velocity, with 95 %% intervals")
+    p.add_argument("--chart", metavar="FILE", help="Fig. 4 of the identified (or configured) disk with this run's "
+                                                   "operating point (PNG, SVG, PDF)")
+    p.add_argument("--hysteresis", type=real("hysteresis", low=0.0, high=1e3), metavar="RAD",
+                   help="reversal hysteresis [rad] (default: the recorded one, or automatic: 8 sigma-hat or 3 "
+                        "encoder counts; 0: automatic)")
+    p.add_argument("--noise", type=real("noise", low=-1.0, high=1e3), metavar="RAD",
+                   help="position noise sigma [rad] (default: the recorded one, or estimated; -1: estimated; 0: "
+                        "noise-free data)")
     p.set_defaults(func=run_analyze)

@@ -35,7 +35,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("suite", choices=tuple(SUITES), metavar="SUITE",
                    help="sim: exact simulator vs solve_ivp with events; chart: the 200 x 200 simulated chart, "
                    "batch vs scalar simulator; bag: bag record/analyze throughput vs rosbags; "
-                   "ros: the node loop vs raw rclpy")
+                   "ros: the node loop vs raw rclpy; signals: 20 SIGINT + 20 SIGTERM per node under load; soak: "
+                   "1,000,000 lockstep samples; realtime: 10 minutes at tau = 1 ms; disk: the recorder at 10x the "
+                   "loop's rate onto a throttled disk")
     p.add_argument("--markdown", metavar="FILE", help="replace this benchmark's section in FILE")
-    p.add_argument("--repeat", type=int_in("repeat", 1, 100), default=3, help="best of N runs [default 3]")
+    p.add_argument("--repeat", type=int_in("repeat", 1, 100), default=3, help="best of N runs (sim, chart, bag) or N rounds (ros); the long suites run once [default 3]")
     p.set_defaults(func=run_bench)

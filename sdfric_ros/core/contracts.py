@@ -62,6 +62,7 @@ class Envelope(StrEnum):
     GROWING = "growing"
     REST = "rest"
     TOO_FEW_CYCLES = "too_few_cycles"
+    UNDECIDED = "undecided"  #: the fit's 95 % interval of q straddles a class limit
 
 
 #: The classes that are a verdict on the envelope's shape (compared with the theory).

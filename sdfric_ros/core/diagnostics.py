@@ -27,11 +27,15 @@ from __future__ import annotations
 import math
 import re
 
-__all__ = ["LOOP_PARAMETERS", "TEXT_PARAMETERS", "to_text", "from_text", "parameter_key"]
+__all__ = ["LOOP_PARAMETERS", "SETTING_KEYS", "TEXT_PARAMETERS", "to_text", "from_text", "parameter_key"]
 
 #: Numeric loop parameters in every monitor status: the theory's inputs and the estimator's settings.
 LOOP_PARAMETERS = ("sample_period", "kp", "setpoint", "max_effort", "inertia", "viscous_damping",
-                   "coulomb_friction", "initial_position", "velocity_amplitude", "hysteresis", "rest_time")
+                   "coulomb_friction", "initial_position", "velocity_amplitude", "hysteresis_setting", "rest_time",
+                   "noise_setting")
+#: Loop parameters published under another key: the estimator's ``hysteresis`` and ``noise`` parameters (the
+#: status's ``hysteresis`` and ``noise_std`` keys are the values in force, estimated from the data).
+SETTING_KEYS = {"hysteresis_setting": "hysteresis", "noise_setting": "noise"}
 #: Text loop parameters in every monitor status.
 TEXT_PARAMETERS = ("joint_name",)
 
@@ -46,6 +50,8 @@ def to_text(value: object) -> str:
         return ""
     if isinstance(value, bool):
         return "true" if value else "false"
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(to_text(v) for v in value) + "]"
     if isinstance(value, float):
         if math.isnan(value):
             return ".nan"
@@ -69,6 +75,9 @@ def from_text(text: str, *, tolerant: bool = False) -> object:
         return number if math.isfinite(number) else None
     if text == "":
         return None
+    if text.startswith("[") and text.endswith("]"):
+        inner = text[1:-1].strip()
+        return [from_text(part.strip()) for part in inner.split(",")] if inner else []
     if text in ("true", "false"):
         return text == "true"
     if text in _SPECIAL:

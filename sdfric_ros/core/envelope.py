@@ -1,19 +1,44 @@
-"""Vibration-envelope estimation from a trajectory: half-cycle amplitudes and the map A_{k+1} = r A_k - c.
+"""Vibration-envelope estimation from measured positions: runs, half-cycle amplitudes, A_{k+1} = r A_k - c.
 
 The signed half-cycle amplitudes ``A_k`` are the successive extrema of the
 angle about the setpoint (velocity-zero positions), the sign alternated so that
-``A_0 > 0``.  A least-squares fit of ``A_{k+1} = r A_k - c`` over consecutive
-pairs gives the envelope shape; theory says ``r = rho^{pi/vartheta}`` and
-``c = Delta (1 + r)``.  With ``q = (1 - r) A_0 / c`` (docs/design.md, "Envelope classes"):
-``concave`` (q < -0.05), ``linear`` (|q| <= 0.05), ``convex`` (q > 0.05),
-``growing`` (amplitudes increase), ``rest`` (no motion), ``too_few_cycles``.
+``A_0 > 0``.  A robust fit of ``A_{k+1} = r A_k - c`` over consecutive pairs
+(:mod:`sdfric_ros.core.halfcycle_fit`) gives the envelope shape with 95 %
+intervals; theory says ``r = rho^{pi/vartheta}`` and ``c = Delta (1 + r)``.  With
+``q = (1 - r) A_0 / c`` (docs/design.md, "Envelope classes"): ``concave``
+(q < -0.05), ``linear`` (|q| <= 0.05), ``convex`` (q > 0.05), ``growing``
+(amplitudes increase), named only when q's interval is clear of the limits,
+else ``undecided``; ``rest`` (no motion), ``too_few_cycles``.
 
-The estimator is incremental -- feed samples with :meth:`EnvelopeEstimator.update`,
-read :meth:`EnvelopeEstimator.estimate` at any time -- because the monitor node
-runs it online; :func:`estimate_envelope` is the batch form over arrays.
-Extrema are detected with a hysteresis (noise and encoder steps below it are
-ignored) and refined by the parabola through the extreme sample and its two
-neighbours (uneven sampling is fine: the real timestamps are used).
+Real sensor data (docs/design.md, "Envelope estimation on measured data"):
+
+* **Noise and encoder step.** sigma-hat (:class:`~sdfric_ros.core.noise.NoiseEstimator`)
+  and q-hat (:class:`~sdfric_ros.core.noise.LatticeEstimator`) come from the data;
+  the reversal hysteresis is ``max(K_SIGMA sigma-hat, K_QUANTUM q-hat)``, updated
+  with every window of samples, unless given (``hysteresis``; ``noise`` fixes
+  sigma-hat).  The first reversal of a run waits for the first noise window.
+* **Rest first.** The disk is at rest once ``rest_time`` of samples span less
+  than the hysteresis; then the robust centre (median) and scale (MAD) of that
+  window fix the rest position, ``t_rest`` is where the samples entered the band
+  about it for good, and no reversal is counted during the rest, however long.
+  The rest position is the last extremum.
+* **Extrema** are refined by a least-squares parabola through the samples within
+  ``2 h`` of the extreme (three at least); on a plateau of equal samples (an
+  encoder count) the extreme is the plateau's middle.
+* **Runs.** A new run starts when the disk moves again after a rest (a reset, a
+  new setpoint) or the velocity jumps impossibly (a reset in motion); each run
+  has its own estimate (:meth:`EnvelopeEstimator.runs`), ``t_rest`` relative to
+  the run's first sample.
+* **Setpoint.** The data's own centre (the median of (e_k + 2 e_{k+1} + e_{k+2})/4
+  over consecutive extrema) is compared with the given setpoint; a mismatch is a
+  warning, and the amplitudes are then measured about the data's centre.
+
+The estimator is incremental -- feed samples with :meth:`EnvelopeEstimator.update`
+(or arrays with :meth:`~EnvelopeEstimator.update_many`), read
+:meth:`EnvelopeEstimator.estimate` at any time -- and every decision depends only
+on the samples so far, in order: the monitor node (sample by sample) and
+:func:`estimate_envelope` (a whole bag) give the same result for the same data.
+Memory is bounded (a ring of :data:`BUFFER` samples, a histogram, the extrema).
 
 Examples
 --------
@@ -29,24 +54,50 @@ Examples
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections import deque
+from dataclasses import dataclass, field
 from typing import Iterable
 
 import numpy as np
 
 from sdfric_ros.core.contracts import Envelope
+from sdfric_ros.core.halfcycle_fit import GROWTH_FACTOR, LINEAR_BAND, MapFit, confident_class, fit_map, point_class
+from sdfric_ros.core.noise import LatticeEstimator, NoiseEstimator
 
-__all__ = ["LINEAR_BAND", "EnvelopeEstimate", "classify", "EnvelopeEstimator", "estimate_envelope"]
+__all__ = ["LINEAR_BAND", "GROWTH_FACTOR", "K_SIGMA", "K_QUANTUM", "EnvelopeEstimate", "classify",
+           "EnvelopeEstimator", "estimate_envelope"]
 
-#: |q| at or below this is a linear envelope.
-LINEAR_BAND = 0.05
-#: A last half-cycle amplitude this many times the first is a growing envelope (the simulators' growth rule).
-GROWTH_FACTOR = 1.02
+#: The automatic hysteresis is this many sigma-hat ...
+K_SIGMA = 8.0
+#: ... or this many encoder steps, whichever is larger (chosen by measurement: BENCHMARKS.md, "estimator").
+K_QUANTUM = 3.0
+#: Extrema are refined over the samples where the parabola drops by up to this many hysteresis widths ...
+REFINE_WIDTH = 3.0
+#: ... but at most this fraction of the half swing (the parabola's misfit grows with the window).
+REFINE_FRACTION = 0.1
+#: On an encoder lattice the parabola spans up to this many counts below the extreme ...
+LATTICE_COUNTS = 8.0
+#: ... and at most this fraction of the half swing.
+LATTICE_FRACTION = 0.25
+#: Recent samples kept for the refinement of extrema and the start of a rest.
+BUFFER = 4096
+#: A velocity change this many times the run's largest so far (plus noise) is a jump: a new run.
+JUMP_FACTOR = 10.0
+#: Finished runs whose estimates are kept (the oldest are dropped beyond).
+MAX_RUNS = 1000
+#: A setpoint this far from the data's centre, relative to the first amplitude, is a mismatch.
+SETPOINT_TOLERANCE = 0.1
+_FLOOR = 1e-12  # relative: the smallest hysteresis and rest band, for noise-free data
+
+classify = point_class  # the class of a (r, c) pair without intervals (theory)
 
 
 @dataclass(frozen=True)
 class EnvelopeEstimate:
-    """What the envelope fit says; ``r, c, q`` are None until three amplitudes are seen."""
+    """What the envelope fit of one run says; ``r, c, q`` are None until three amplitudes are seen.
+
+    Times are relative to the run's first sample [s]; ``t_start`` is that sample's time as given.
+    """
 
     envelope: Envelope
     amplitudes: tuple[float, ...]
@@ -59,247 +110,537 @@ class EnvelopeEstimate:
     t_rest: float | None = None  # start of the final standstill, if the data end at rest
     x_rest: float | None = None
     n_samples: int = 0
+    r_ci: tuple[float, float] | None = None
+    c_ci: tuple[float, float] | None = None
+    q_ci: tuple[float, float] | None = None
+    delta_ci: tuple[float, float] | None = None
+    point_envelope: Envelope | None = None  # the class of the point estimate alone
+    noise_std: float | None = None
+    quantum: float = 0.0
+    hysteresis: float | None = None
+    setpoint: float = 0.0  # the centre the amplitudes are measured about
+    setpoint_estimated: float | None = None
+    warnings: tuple[str, ...] = ()
+    run: int = 0
+    t_start: float = 0.0
+    end: str = "data"  # why the run ended: data (still going), moved (after a rest), jump, reset (told)
 
     def friction(self, kp: float) -> float | None:
         """Identified Coulomb friction fC ~ kp Delta [N m]."""
         return None if self.delta is None else kp * self.delta
 
+    def friction_ci(self, kp: float) -> tuple[float, float] | None:
+        return None if self.delta_ci is None else (kp * self.delta_ci[0], kp * self.delta_ci[1])
+
     def as_dict(self) -> dict:
         return {"envelope": self.envelope, "r": self.r, "c": self.c, "q": self.q,
                 "limit_cycle_amplitude": self.limit_cycle_amplitude, "delta": self.delta,
                 "t_rest": self.t_rest, "x_rest": self.x_rest, "n_amplitudes": len(self.amplitudes),
-                "n_samples": self.n_samples}
+                "n_samples": self.n_samples, "r_ci": _pair(self.r_ci), "c_ci": _pair(self.c_ci),
+                "q_ci": _pair(self.q_ci), "delta_ci": _pair(self.delta_ci), "noise_std": self.noise_std,
+                "quantum": self.quantum, "hysteresis": self.hysteresis, "setpoint": self.setpoint,
+                "setpoint_estimated": self.setpoint_estimated, "warnings": list(self.warnings), "run": self.run}
 
 
-def classify(r: float, c: float, first_amplitude: float) -> tuple[Envelope, float | None]:
-    """Class and q of the half-cycle map ``A_{k+1} = r A_k - c`` from ``A_0 = first_amplitude``.
-
-    Parameters
-    ----------
-    r, c : float
-        The map's ratio and decrement [rad].
-    first_amplitude : float
-        A_0 [rad].
-
-    Returns
-    -------
-    (Envelope, float or None)
-        The class and ``q = (1 - r) A_0 / c`` (None where ``c <= 0``: no Coulomb-like decrement).
-
-    Examples
-    --------
-    >>> [str(classify(r, 0.04, 0.4)[0]) for r in (1.09, 1.0, 0.9, 1.2)]
-    ['concave', 'linear', 'convex', 'growing']
-    """
-    if c <= 0.0 or not math.isfinite(c):
-        # no Coulomb-like decrement: exponential growth or decay (viscous), q undefined
-        return (Envelope.GROWING if r >= 1.0 else Envelope.CONVEX), None
-    q = (1.0 - r) * first_amplitude / c
-    if q < -1.0:  # A_1 > A_0: beyond the unstable limit cycle, amplitudes grow
-        return Envelope.GROWING, q
-    if q < -LINEAR_BAND:
-        return Envelope.CONCAVE, q
-    if q <= LINEAR_BAND:
-        return Envelope.LINEAR, q
-    return Envelope.CONVEX, q
+def _pair(iv: tuple[float, float] | None) -> list[float] | None:
+    return None if iv is None else [float(iv[0]), float(iv[1])]
 
 
 @dataclass
 class _Extreme:
     t: float
-    x: float
-    before: tuple[float, float] | None
-    after: tuple[float, float] | None = None
+    x: float  # raw position of the extreme sample
+    index: int  # global sample index
+    kind: int  # +1 maximum, -1 minimum
 
 
-def _refine(ext: _Extreme) -> tuple[float, float]:
-    """Vertex of the parabola through the extreme sample and its neighbours; raw on a plateau."""
-    if ext.before is None or ext.after is None:
-        return ext.t, ext.x
-    (t0, x0), (t1, x1), (t2, x2) = ext.before, (ext.t, ext.x), ext.after
-    if x0 == x1 or x2 == x1:  # standstill at the extreme (stick): the sample is exact
-        return t1, x1
-    d0, d2 = t1 - t0, t2 - t1
-    s0, s2 = (x1 - x0) / d0, (x2 - x1) / d2
-    curvature = (s2 - s0) / (t2 - t0)  # half the second derivative
-    if curvature == 0.0:
-        return t1, x1
-    # x(t) = x1 + s (t - t1) + curvature (t - t1)(t - t1 + ...) -> derivative zero
-    slope_at_t1 = s0 + curvature * d0
-    dt = -slope_at_t1 / (2.0 * curvature)
-    if not -d0 <= dt <= d2:
-        return t1, x1
-    return t1 + dt, x1 + slope_at_t1 * dt + curvature * dt * dt
+@dataclass
+class _Run:
+    """The state of one run."""
+
+    index: int
+    t0: float
+    first_index: int
+    n: int = 0
+    extrema: list[tuple[float, float]] = field(default_factory=list)  # (t, refined x) of confirmed extrema
+    kinds: list[int] = field(default_factory=list)
+    direction: int = 0  # +1 looking for a maximum, -1 for a minimum, 0 not yet known
+    hi: _Extreme | None = None
+    lo: _Extreme | None = None
+    started: bool = False  # the zigzag runs (after the first noise window)
+    pending: list[tuple[float, float, int]] = field(default_factory=list)  # samples before that
+    at_rest: bool = False
+    centre: float = 0.0
+    rest_scale: float = 0.0
+    band: float = 0.0
+    exit: float = math.inf
+    t_rest: float | None = None
+    final: tuple[float, float] | None = None  # the last extremum, set at rest (None: the last confirmed one)
+    final_spread: float = 0.0  # how far the last reversal may lie from the rest position (unresolved creep)
+    rest_n: int = 0
+    dv_max: float = 0.0
+    v_prev: float | None = None
+    x_min: float = math.inf
+    x_max: float = -math.inf
+    end: str = "data"
+    # sliding rest window: monotonic deques of (t, x)
+    win_max: deque = field(default_factory=deque)
+    win_min: deque = field(default_factory=deque)
 
 
 class EnvelopeEstimator:
-    """Online half-cycle amplitude detection and least-squares fit of A_{k+1} = r A_k - c.
+    """Online runs, rest, half-cycle amplitudes and the robust fit of A_{k+1} = r A_k - c.
 
     Parameters
     ----------
     setpoint : float
-        The angle the amplitudes are measured from [rad].
-    hysteresis : float
-        A reversal counts once the angle has come back this far from the running
-        extreme [rad]; set it above the measurement noise (a few sigma).
+        The angle the amplitudes are measured from [rad] (checked against the data).
+    hysteresis : float, optional
+        A reversal counts once the angle has come back this far from the running extreme [rad];
+        default: automatic (see the module docstring).
     rest_time : float
-        A standstill (no change beyond ``hysteresis``) this long is "at rest" [s].
+        A standstill (a window of samples spanning less than the hysteresis) this long is rest [s].
+    noise : float, optional
+        sigma-hat [rad] instead of estimating it.  0 declares the data noise-free (an exact simulation):
+        the class is then the point estimate's, with no interval needed.
 
     Examples
     --------
     >>> est = EnvelopeEstimator()
     >>> for k in range(400):
     ...     t = k * 1e-3
-    ...     _ = est.update(t, 0.3 * 0.9 ** (t / 0.05) * np.cos(np.pi * t / 0.05))
+    ...     est.update(t, 0.3 * 0.9 ** (t / 0.05) * np.cos(np.pi * t / 0.05))
     >>> e = est.estimate(); str(e.envelope), round(e.r, 2)
     ('convex', 0.9)
     """
 
-    def __init__(self, setpoint: float = 0.0, hysteresis: float = 1e-6, rest_time: float = 0.05) -> None:
+    def __init__(self, setpoint: float = 0.0, hysteresis: float | None = None, rest_time: float = 0.05,
+                 noise: float | None = None) -> None:
         self.setpoint = float(setpoint)
-        self.hysteresis = float(hysteresis)
+        self.fixed_hysteresis = None if hysteresis is None or hysteresis <= 0.0 else float(hysteresis)
+        self.fixed_noise = None if noise is None or noise < 0.0 else float(noise)
         self.rest_time = float(rest_time)
         self.reset()
 
     def reset(self) -> None:
-        self._n = 0
-        self._prev: tuple[float, float] | None = None
-        self._direction = 0  # +1 looking for a maximum, -1 for a minimum, 0 not yet known
-        self._max: _Extreme | None = None
-        self._min: _Extreme | None = None
-        self._sign0 = 0.0
-        self.amplitudes: list[float] = []
-        self.amplitude_times: list[float] = []
-        # centred co-moments of the pairs (a, b) = (A_k, A_{k+1})
-        self._pairs = 0
-        self._mean_a = self._mean_b = self._caa = self._cab = 0.0
-        self._still_since: float | None = None
-        self._still_x = 0.0
+        """Forget everything (a new setpoint, a restart of the monitor)."""
+        self.noise = NoiseEstimator()
+        self.lattice = LatticeEstimator()
+        self.n = 0  # samples taken (all runs)
+        self.rejected = 0  # out of order, repeated or non-finite
         self._last_t = -math.inf
-        self._range = [math.inf, -math.inf]
+        self._buffer: deque[tuple[float, float, int]] = deque(maxlen=BUFFER)
+        self._h: float | None = self.fixed_hysteresis
+        self.finished: list[EnvelopeEstimate] = []
+        self.n_runs = 0
+        self._run = self._new_run(0.0)
 
-    # -- feeding ---------------------------------------------------------------------------
-    def update(self, t: float, x: float, v: float | None = None) -> float | None:
-        """Feed one sample (time [s], angle [rad]); returns a new signed amplitude when one is confirmed.
+    # -- hysteresis -------------------------------------------------------------------------------
+    def noise_std(self) -> float | None:
+        return self.fixed_noise if self.fixed_noise is not None else self.noise.sigma()
 
-        ``v`` is accepted for interface symmetry with JointState but not needed.
-        Samples must come in time order; an out-of-order or repeated stamp is ignored.
-        """
-        if not t > self._last_t or not math.isfinite(x):  # also rejects NaN stamps
+    def _auto_hysteresis(self) -> float | None:
+        if self.fixed_hysteresis is not None:
+            return self.fixed_hysteresis
+        sigma = self.noise_std()
+        if sigma is None:
             return None
-        self._last_t = t
-        e = float(x) - self.setpoint
-        self._n += 1
-        if e < self._range[0]:
-            self._range[0] = e
-        if e > self._range[1]:
-            self._range[1] = e
-        if self._still_since is None or abs(e - self._still_x) > self.hysteresis:
-            self._still_since, self._still_x = t, e
-        found = None
-        prev = self._prev
-        h = self.hysteresis
-        if self._direction >= 0:
-            ext = self._max
-            if ext is None or e > ext.x:
-                self._max = _Extreme(t, e, prev)
-            elif ext.after is None:
-                ext.after = (t, e)
-            if self._max is not None and e < self._max.x - h:
-                found = self._confirm(self._max)
-                self._direction = -1
-                self._min = _Extreme(t, e, prev)
-        if self._direction <= 0 and found is None:
-            ext = self._min
-            if ext is None or e < ext.x:
-                self._min = _Extreme(t, e, prev)
-            elif ext.after is None:
-                ext.after = (t, e)
-            if self._min is not None and e > self._min.x + h:
-                found = self._confirm(self._min)
-                self._direction = 1
-                self._max = _Extreme(t, e, prev)
-        self._prev = (t, e)
-        return found
+        return max(K_SIGMA * sigma, K_QUANTUM * self.lattice.quantum(), _FLOOR)
+
+    def hysteresis(self) -> float | None:
+        """The hysteresis in force [rad] (None before the first noise window when automatic)."""
+        return self._h
+
+    # -- feeding ----------------------------------------------------------------------------------
+    def update(self, t: float, x: float) -> None:
+        """Feed one sample (time [s], angle [rad]); out-of-order, repeated or non-finite samples are ignored."""
+        self._feed(t, x)
 
     def update_many(self, t: Iterable[float], x: Iterable[float]) -> None:
+        feed = self._feed
         for ti, xi in zip(t, x):
-            self.update(float(ti), float(xi))
+            feed(ti, xi)
 
-    def _confirm(self, ext: _Extreme) -> float:
-        t_peak, x_peak = _refine(ext)
-        if not self.amplitudes:
-            self._sign0 = 1.0 if x_peak >= 0.0 else -1.0
-        k = len(self.amplitudes)
-        amplitude = self._sign0 * (-1.0) ** k * x_peak
-        if self.amplitudes:
-            self._add_pair(self.amplitudes[-1], amplitude)
-        self.amplitudes.append(amplitude)
-        self.amplitude_times.append(t_peak)
-        return amplitude
+    def start_run(self) -> None:
+        """End the current run (a reset known from outside the data); the next sample starts a new one."""
+        if self._run.n:
+            self._run.end = "reset"
+            self.finished.append(self._estimate(self._run))
+            if len(self.finished) > MAX_RUNS:
+                del self.finished[0]
+            self._run = self._new_run(0.0)
+            self._run.first_index = self.n
 
-    def _add_pair(self, a: float, b: float) -> None:
-        self._pairs += 1
-        n = self._pairs
-        da = a - self._mean_a
-        self._mean_a += da / n
-        db = b - self._mean_b
-        self._mean_b += db / n
-        self._caa += da * (a - self._mean_a)
-        self._cab += da * (b - self._mean_b)
+    def _new_run(self, t0: float) -> _Run:
+        run = _Run(self.n_runs, t0, self.n - 1 if self.n else 0)
+        self.n_runs += 1
+        return run
 
-    # -- reading ---------------------------------------------------------------------------
-    def _pending_rest_amplitude(self) -> float | None:
-        """The final standstill counts as the last extremum once it has lasted ``rest_time``."""
-        if self._still_since is None or self._last_t - self._still_since < self.rest_time:
-            return None
-        ext = self._max if self._direction > 0 else self._min if self._direction < 0 else None
-        if ext is None or not self.amplitudes or abs(ext.x - self._still_x) > self.hysteresis:
-            return None
-        k = len(self.amplitudes)
-        return self._sign0 * (-1.0) ** k * self._still_x
+    def _end_run(self, reason: str, t: float) -> None:
+        run = self._run
+        run.end = reason
+        self.finished.append(self._estimate(run))
+        if len(self.finished) > MAX_RUNS:
+            del self.finished[0]
+        self._run = self._new_run(t)
+        self._run.first_index = self.n - 1  # this sample (already counted) is the new run's first
 
-    def estimate(self) -> EnvelopeEstimate:
-        """The current estimate (cheap: O(1) beyond copying the amplitude list)."""
-        amplitudes = list(self.amplitudes)
-        times = list(self.amplitude_times)
-        pairs, mean_a, mean_b, caa, cab = self._pairs, self._mean_a, self._mean_b, self._caa, self._cab
-        at_rest = self._still_since is not None and self._last_t - self._still_since >= self.rest_time
-        tail = self._pending_rest_amplitude()
-        if tail is not None:
-            a = amplitudes[-1]
-            pairs += 1
-            da = a - mean_a
-            mean_a += da / pairs
-            db = tail - mean_b
-            mean_b += db / pairs
-            caa += da * (a - mean_a)
-            cab += da * (tail - mean_b)
-            amplitudes.append(tail)
-            times.append(self._still_since)
-        t_rest = self._still_since if at_rest else None
-        x_rest = (self._still_x + self.setpoint) if at_rest else None
-        common = dict(amplitudes=tuple(amplitudes), amplitude_times=tuple(times), t_rest=t_rest,
-                      x_rest=x_rest, n_samples=self._n)
-        if len(amplitudes) < 3:
-            moved = self._n > 0 and self._range[1] - self._range[0] > self.hysteresis
-            return EnvelopeEstimate(Envelope.TOO_FEW_CYCLES if moved else Envelope.REST, **common)
-        if caa <= 1e-24 * max(1.0, mean_a * mean_a) * pairs:
-            r = 1.0
+    def _feed(self, t: float, x: float) -> None:
+        t = float(t)
+        x = float(x)
+        if not t > self._last_t or not math.isfinite(x):
+            self.rejected += 1
+            return
+        self._last_t = t
+        index = self.n
+        self.n += 1
+        self.lattice.update(x)
+        if self.noise.update(x) and self.fixed_hysteresis is None:
+            self._h = self._auto_hysteresis()
+        elif self._h is None and self.fixed_noise is not None:
+            self._h = self._auto_hysteresis()
+        self._buffer.append((t, x, index))
+        run = self._run
+        if run.n == 0:
+            run.t0 = t
+        # a jump of the velocity no motion can make: a reset in motion -> a new run from this sample
+        if run.n >= 1 and not run.at_rest:
+            t1, x1, _ = self._buffer[-2]
+            v = (x - x1) / (t - t1)
+            if run.v_prev is not None:
+                dv = abs(v - run.v_prev)
+                if run.started and run.n >= 8 and dv > JUMP_FACTOR * run.dv_max + 40.0 * self._h / (t - t1):
+                    self._end_run("jump", t)
+                    run = self._run
+                    v = None
+                else:
+                    run.dv_max = max(run.dv_max, dv)
+            run.v_prev = v
+        if run.at_rest:
+            if abs(x - run.centre) <= run.exit:
+                run.rest_n += 1
+                run.n += 1
+                return
+            self._end_run("moved", t)  # the disk moves again after a rest: a new run
+            run = self._run
+        run.n += 1
+        if x < run.x_min:
+            run.x_min = x
+        if x > run.x_max:
+            run.x_max = x
+        if not run.started:
+            run.pending.append((t, x, index))
+            if self._h is None:
+                return
+            run.started = True
+            pending, run.pending = run.pending, []
+            for ts, xs, ks in pending:
+                self._zigzag(run, ts, xs, ks)
+                self._check_rest(run, ts, xs)
+                if run.at_rest:  # at rest already within the first window (a tiny motion)
+                    return
         else:
-            r = cab / caa
-        c = r * mean_a - mean_b
-        envelope, q = classify(r, c, amplitudes[0])
-        if amplitudes[-1] > GROWTH_FACTOR * amplitudes[0]:  # whatever the fit says: the amplitudes increase
-            envelope = Envelope.GROWING
-        limit = c / (r - 1.0) if r > 1.0 and c > 0.0 else None
-        delta = c / (1.0 + r) if c > 0.0 and r > -1.0 else None
-        return EnvelopeEstimate(envelope, r=r, c=c, q=q, limit_cycle_amplitude=limit, delta=delta, **common)
+            self._zigzag(run, t, x, index)
+            self._check_rest(run, t, x)
+
+    def _zigzag(self, run: _Run, t: float, x: float, index: int) -> None:
+        h = self._h
+        e = _Extreme(t, x, index, 0)
+        if run.direction >= 0:
+            if run.hi is None or x > run.hi.x:
+                run.hi = e
+            if x < run.hi.x - h:
+                self._confirm(run, run.hi, +1)
+                run.direction = -1
+                run.lo = e
+                return
+        if run.direction <= 0:
+            if run.lo is None or x < run.lo.x:
+                run.lo = e
+            if x > run.lo.x + h:
+                self._confirm(run, run.lo, -1)
+                run.direction = 1
+                run.hi = e
+
+    def _confirm(self, run: _Run, ext: _Extreme, kind: int) -> None:
+        swing = abs(ext.x - run.extrema[-1][1]) if run.extrema else math.inf
+        t_peak, x_peak = self._refine(ext, kind, swing)
+        run.extrema.append((t_peak, x_peak))
+        run.kinds.append(kind)
+
+    def _refine(self, ext: _Extreme, kind: int, swing: float = math.inf) -> tuple[float, float]:
+        """The extreme's time and position: an LS parabola, plateau middle, or the raw sample.
+
+        Two stages: a parabola through the samples within ``h`` of the extreme sample gives the vertex
+        time and the curvature; then the samples within the time the curvature needs to drop by
+        ``REFINE_WIDTH h`` (at most :data:`REFINE_FRACTION` of the half swing from the last extremum, so
+        that the parabola still fits) on either side of the vertex -- chosen by time, not by their noisy
+        values, which would bias the vertex -- give the final parabola.
+        """
+        buf = self._buffer
+        n = len(buf)
+        k = ext.index - buf[0][2]
+        if k < 0 or k >= n:
+            return ext.t, ext.x
+        h = self._h or 0.0
+        width = min(REFINE_WIDTH * h, REFINE_FRACTION * 0.5 * swing)
+        quantum = self.lattice.quantum()
+        if quantum > 0.0:  # an encoder: interpolate across more counts (its error is q, not the parabola's)
+            width = max(width, min(LATTICE_COUNTS * quantum, LATTICE_FRACTION * 0.5 * swing))
+        lo = k
+        while lo > 0 and kind * (ext.x - buf[lo - 1][1]) <= h:
+            lo -= 1
+        hi = k
+        while hi < n - 1 and kind * (ext.x - buf[hi + 1][1]) <= h:
+            hi += 1
+        lo, hi = min(lo, max(k - 1, 0)), max(hi, min(k + 1, n - 1))
+        ts = np.array([buf[i][0] for i in range(lo, hi + 1)]) - ext.t
+        xs = np.array([buf[i][1] for i in range(lo, hi + 1)])
+        equal = xs == ext.x
+        if np.count_nonzero(equal) > 1 and np.unique(xs).size < 3:
+            # a plateau (a stick; an encoder count with too few counts below it to interpolate): its middle
+            return ext.t + 0.5 * (ts[equal][0] + ts[equal][-1]), ext.x
+        if xs.size < 3 or k == lo or k == hi:
+            return ext.t, ext.x  # one-sided (the start of the run): the sample itself
+        first = _vertex(ts, xs, kind)
+        if first is None:
+            return ext.t, ext.x
+        t_peak, x_peak, curvature = first
+        if width > 0.0:
+            reach = math.sqrt(width / abs(curvature))
+            lo2, hi2 = k, k
+            while lo2 > 0 and buf[lo2 - 1][0] - ext.t >= t_peak - reach:
+                lo2 -= 1
+            while hi2 < n - 1 and buf[hi2 + 1][0] - ext.t <= t_peak + reach:
+                hi2 += 1
+            if hi2 - lo2 >= 2 and lo2 < k < hi2:
+                ts2 = np.array([buf[i][0] for i in range(lo2, hi2 + 1)]) - ext.t
+                xs2 = np.array([buf[i][1] for i in range(lo2, hi2 + 1)])
+                second = _kinked_vertex(ts2, xs2, kind, t_peak) if ts2.size >= 6 else _vertex(ts2, xs2, kind)
+                if second is not None:
+                    t_peak, x_peak = second[0], second[1]
+        return ext.t + t_peak, x_peak
+
+    def _window(self, start: float, end: float, first_index: int) -> tuple[np.ndarray, np.ndarray]:
+        """The buffered times and positions from ``start`` to ``end`` (of the current run), oldest first."""
+        ts, xs = [], []
+        for s in reversed(self._buffer):
+            if s[0] > end:
+                continue
+            if s[0] < start or s[2] < first_index:
+                break
+            ts.append(s[0])
+            xs.append(s[1])
+        return np.asarray(ts[::-1]), np.asarray(xs[::-1])
+
+    def _check_rest(self, run: _Run, t: float, x: float) -> None:
+        """Sliding window of rest_time: spanning less than the hysteresis -> at rest from where it started."""
+        hi, lo = run.win_max, run.win_min
+        while hi and hi[-1][1] <= x:
+            hi.pop()
+        hi.append((t, x))
+        while lo and lo[-1][1] >= x:
+            lo.pop()
+        lo.append((t, x))
+        start = t - self.rest_time
+        while hi[0][0] < start:
+            hi.popleft()
+        while lo[0][0] < start:
+            lo.popleft()
+        if t - run.t0 < self.rest_time or self._h is None:
+            return
+        if hi[0][1] - lo[0][1] > self._h:
+            return
+        times, window = self._window(start, t, run.first_index)
+        if window.size < 6:
+            return
+        centre = float(np.median(window))
+        scale = 1.4826 * float(np.median(np.abs(window - centre)))
+        quantum = self.lattice.quantum()
+        # no trend: a slow last creep (a half-cycle smaller than the hysteresis) is not rest yet.  The drift of
+        # a line fitted to the window, against its own residual scatter (a creep is a line, not noise)
+        u = times - times.mean()
+        suu = float(u @ u)
+        slope = float(u @ (window - window.mean())) / suu if suu > 0.0 else 0.0
+        residual = window - window.mean() - slope * u
+        scatter = 1.4826 * float(np.median(np.abs(residual - np.median(residual))))
+        span = float(times[-1] - times[0])
+        if abs(slope) * span > max(4.0 * scatter * span / math.sqrt(suu) if suu > 0.0 else 0.0, 1.01 * quantum,
+                                   _FLOOR * max(1.0, abs(centre))):
+            return
+        band = max(4.0 * scale, 1.01 * quantum, _FLOOR * max(1.0, abs(centre)))
+        if scale == 0.0 and quantum > 0.0:  # most samples on one count (an encoder's flicker): the window's range
+            band = max(band, hi[0][1] - lo[0][1])
+        t_rest = t
+        for s in reversed(self._buffer):
+            if s[0] > t:
+                continue
+            if s[2] < run.first_index or abs(s[1] - centre) > band:
+                break
+            t_rest = s[0]
+        run.at_rest = True
+        run.centre, run.rest_scale, run.band, run.t_rest = centre, scale, band, t_rest
+        run.exit = max(self._h, 10.0 * scale, 3.0 * quantum, band)
+        # the last extremum.  A reversal confirmed inside the rest band is the last (tiny) half-cycle, at the
+        # noise: it is kept and is the last one (later ones there were noise).  Else the rest position (the
+        # robust centre), after the running extreme when that stands clear of the band (a half-cycle
+        # smaller than the hysteresis).
+        # Either way the last amplitude is uncertain by how far that reversal lies from the rest position.
+        inside = [k for k, (te, _) in enumerate(run.extrema) if te >= t_rest]
+        run.final = None
+        run.final_spread = 0.0
+        if inside:
+            del run.extrema[inside[0] + 1:]
+            del run.kinds[inside[0] + 1:]
+            run.final_spread = abs(run.extrema[-1][1] - centre)  # the reversal, or noise about the rest
+            return
+        pending = run.hi if run.direction > 0 else run.lo if run.direction < 0 else None
+        run.final = (t_rest, centre)
+        if pending is not None and run.extrema and pending.t <= t_rest:
+            gap = max(5.0 * scale, 2.0 * quantum, 2.0 * band)
+            offset = run.direction * (pending.x - centre)
+            if offset > gap:
+                self._confirm(run, pending, run.direction)
+            elif offset > 0.0:
+                run.final_spread = offset  # a creep back from the reversal within the noise, or none
+
+    # -- reading ----------------------------------------------------------------------------------
+    def estimate(self) -> EnvelopeEstimate:
+        """The estimate of the current run (the last one)."""
+        return self._estimate(self._run)
+
+    def runs(self) -> list[EnvelopeEstimate]:
+        """Every run's estimate, the current one last (at most :data:`MAX_RUNS` finished ones)."""
+        return [*self.finished, self.estimate()]
+
+    def _estimate(self, run: _Run) -> EnvelopeEstimate:
+        extrema = list(run.extrema)
+        kinds = list(run.kinds)
+        if run.at_rest and extrema and run.final is not None:
+            extrema.append(run.final)
+            kinds.append(-kinds[-1])
+        sigma = self.noise_std()
+        quantum = self.lattice.quantum()
+        warnings: list[str] = []
+        setpoint = self.setpoint
+        estimated = _data_centre(extrema)
+        if estimated is not None and extrema:
+            first = abs(extrema[0][1] - estimated)
+            if abs(estimated - self.setpoint) > max(SETPOINT_TOLERANCE * first, 3.0 * (self._h or 0.0)):
+                warnings.append(f"the setpoint {self.setpoint:.6g} rad is not the data's centre "
+                                f"{estimated:.6g} rad: amplitudes measured about the data's centre")
+                setpoint = estimated
+        amplitudes, times = _amplitudes(extrema, kinds, setpoint)
+        t0 = run.t0
+        common = dict(amplitudes=tuple(amplitudes), amplitude_times=tuple(t - t0 for t in times),
+                      t_rest=None if run.t_rest is None else run.t_rest - t0,
+                      x_rest=run.centre if run.at_rest else None, n_samples=run.n, noise_std=sigma,
+                      quantum=quantum, hysteresis=self._h, setpoint=setpoint, setpoint_estimated=estimated,
+                      warnings=tuple(warnings), run=run.index, t_start=t0, end=run.end)
+        if len(amplitudes) < 3:
+            h = self._h if self._h is not None else 0.0
+            moved = run.n > 0 and run.x_max - run.x_min > h
+            return EnvelopeEstimate(Envelope.TOO_FEW_CYCLES if moved else Envelope.REST, **common)
+        a = np.asarray(amplitudes)
+        amplitude_std = max(sigma or 0.0, quantum / math.sqrt(12.0))
+        relative = np.ones(a.size)
+        if run.at_rest and run.final_spread > 0.0 and amplitude_std > 0.0:
+            relative[-1] = math.hypot(1.0, run.final_spread / amplitude_std)
+        fit = fit_map(a, amplitude_std=amplitude_std, relative_std=relative)
+        # noise-free data (noise=0: an exact simulation) leave no doubt: the point estimate's class is the class
+        return _from_fit(fit, common, exact=self.fixed_noise == 0.0)
 
 
-def estimate_envelope(t: np.ndarray, x: np.ndarray, *, setpoint: float = 0.0, hysteresis: float = 1e-6,
-                      rest_time: float = 0.05) -> EnvelopeEstimate:
-    """The batch form: :class:`EnvelopeEstimator` run over arrays.
+def _vertex(ts: np.ndarray, xs: np.ndarray, kind: int) -> tuple[float, float, float] | None:
+    """``(t, x, curvature)`` of the LS parabola's vertex when it is an extreme of ``kind`` inside the samples."""
+    scale = max(float(np.max(np.abs(ts))), 1e-300)
+    u = ts / scale
+    a2, a1, a0 = (float(v) for v in np.polyfit(u, xs, 2))
+    if kind * a2 >= 0.0:
+        return None
+    u_peak = -a1 / (2.0 * a2)
+    if not u[0] <= u_peak <= u[-1]:
+        return None
+    return u_peak * scale, a0 - a1 * a1 / (4.0 * a2), a2 / (scale * scale)
+
+
+def _kinked_vertex(ts: np.ndarray, xs: np.ndarray, kind: int, guess: float) -> tuple[float, float] | None:
+    """``(t, x)`` of the extreme of two parabolas meeting with zero slope at t: a reversal under Coulomb friction.
+
+    The friction torque flips with the velocity, so the deceleration before a reversal differs from the
+    acceleration after it by 2 fC / m: the curvature jumps at the extreme.  For a given t the model
+    ``x + c_left (s - t)^2 [s < t] + c_right (s - t)^2 [s >= t]`` is linear; t minimises the squared
+    residuals (golden section in the samples' span around ``guess``).
+    """
+    scale = max(float(np.max(np.abs(ts))), 1e-300)
+    u = ts / scale
+
+    def fit(tc: float) -> tuple[float, np.ndarray]:
+        d2 = (u - tc) ** 2
+        left = u < tc
+        X = np.column_stack([np.ones_like(u), np.where(left, d2, 0.0), np.where(left, 0.0, d2)])
+        coef, *_ = np.linalg.lstsq(X, xs, rcond=None)
+        res = xs - X @ coef
+        return float(res @ res), coef
+
+    inner = np.sort(u)
+    lo, hi = float(inner[1]), float(inner[-2])
+    if not lo < guess / scale < hi:
+        return None
+    golden = (math.sqrt(5.0) - 1.0) / 2.0
+    a, b = lo, hi
+    c, d = b - golden * (b - a), a + golden * (b - a)
+    fc, fd = fit(c)[0], fit(d)[0]
+    for _ in range(40):
+        if fc < fd:
+            b, d, fd = d, c, fc
+            c = b - golden * (b - a)
+            fc = fit(c)[0]
+        else:
+            a, c, fc = c, d, fd
+            d = a + golden * (b - a)
+            fd = fit(d)[0]
+    tc = 0.5 * (a + b)
+    _, coef = fit(tc)
+    if kind * coef[1] >= 0.0 or kind * coef[2] >= 0.0:  # not an extreme of that kind on both sides
+        return None
+    return tc * scale, float(coef[0])
+
+
+def _from_fit(fit: MapFit, common: dict, exact: bool = False) -> EnvelopeEstimate:
+    r, c = fit.r, fit.c
+    point, q = point_class(r, c, fit.first_amplitude)
+    if exact and fit.amplitudes[-1] > GROWTH_FACTOR * fit.amplitudes[0]:
+        point = Envelope.GROWING
+    envelope = point if exact else confident_class(fit)
+    limit = c / (r - 1.0) if r > 1.0 and c > 0.0 else None
+    return EnvelopeEstimate(envelope, r=r, c=c, q=q, limit_cycle_amplitude=limit, delta=fit.delta(),
+                            r_ci=fit.r_ci, c_ci=fit.c_ci, q_ci=fit.q_ci, delta_ci=fit.delta_ci(),
+                            point_envelope=point, **common)
+
+
+def _data_centre(extrema: list[tuple[float, float]]) -> float | None:
+    """The median of (e_k + 2 e_{k+1} + e_{k+2}) / 4: the centre of the oscillation (Coulomb offsets cancel)."""
+    if len(extrema) < 3:
+        return None
+    e = np.array([x for _, x in extrema])
+    return float(np.median((e[:-2] + 2.0 * e[1:-1] + e[2:]) / 4.0))
+
+
+def _amplitudes(extrema: list[tuple[float, float]], kinds: list[int], setpoint: float
+                ) -> tuple[list[float], list[float]]:
+    """Signed amplitudes about ``setpoint``: maxima and minima alternate, A_0 > 0."""
+    if not extrema:
+        return [], []
+    sign0 = 1.0 if extrema[0][1] - setpoint >= 0.0 else -1.0
+    kind0 = kinds[0]
+    amplitudes = [sign0 * (kind * kind0) * (x - setpoint) for (_, x), kind in zip(extrema, kinds)]
+    return amplitudes, [t for t, _ in extrema]
+
+
+def estimate_envelope(t: np.ndarray, x: np.ndarray, *, setpoint: float = 0.0, hysteresis: float | None = None,
+                      rest_time: float = 0.05, noise: float | None = None) -> EnvelopeEstimate:
+    """The batch form: :class:`EnvelopeEstimator` run over arrays; the estimate of the last run.
 
     Parameters
     ----------
@@ -307,17 +648,17 @@ def estimate_envelope(t: np.ndarray, x: np.ndarray, *, setpoint: float = 0.0, hy
         Times [s] (increasing; repeated or older stamps are ignored) and angles [rad].
     setpoint : float
         The angle the amplitudes are measured from [rad].
-    hysteresis : float
-        Reversal hysteresis [rad], above the measurement noise.
+    hysteresis : float, optional
+        Reversal hysteresis [rad]; default automatic.
     rest_time : float
         A standstill this long is at rest [s].
+    noise : float, optional
+        sigma-hat [rad] instead of estimating it.
 
     Returns
     -------
     EnvelopeEstimate
     """
-    est = EnvelopeEstimator(setpoint=setpoint, hysteresis=hysteresis, rest_time=rest_time)
-    update = est.update
-    for ti, xi in zip(np.asarray(t, dtype=float).tolist(), np.asarray(x, dtype=float).tolist()):
-        update(ti, xi)
+    est = EnvelopeEstimator(setpoint=setpoint, hysteresis=hysteresis, rest_time=rest_time, noise=noise)
+    est.update_many(np.asarray(t, dtype=float).tolist(), np.asarray(x, dtype=float).tolist())
     return est.estimate()

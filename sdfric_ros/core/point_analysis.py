@@ -24,6 +24,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from sdfric_ros.core import stability
 from sdfric_ros.core.config import SELF_CONSISTENT, Config, Point
 from sdfric_ros.core.contracts import AnalyticRow, Envelope, PointRow, SimulationRow
@@ -32,7 +34,8 @@ from sdfric_ros.core.parameters import ControlParameters, DiskParameters, Initia
 from sdfric_ros.core.simulator import SimulationResult, simulate
 
 __all__ = ["ANALYTIC_KEYS", "SIMULATION_KEYS", "finite_or_none", "velocity_amplitude", "analytic",
-           "PredictedEnvelope", "predicted_envelope", "RunSummary", "run_point", "analyse_point"]
+           "PredictedEnvelope", "predicted_envelope", "Margins", "margins", "RunSummary", "run_point",
+           "analyse_point"]
 
 ANALYTIC_KEYS = tuple(AnalyticRow.__annotations__)
 SIMULATION_KEYS = tuple(SimulationRow.__annotations__)
@@ -154,6 +157,63 @@ def predicted_envelope(disk: DiskParameters, control: ControlParameters, first_a
     return PredictedEnvelope(Envelope.GROWING if r > 1 else Envelope.CONVEX, r, math.nan, None, delta, first)
 
 
+class Margins(dict):
+    """The stability margins of a disk at an operating point (a ``dict`` of JSON-ready values).
+
+    Keys: ``kp_over_kp_max`` (frictionless limit), ``kp_over_kp_cr`` (Eq. 24 at the first amplitude;
+    None where Eq. 24 has no root), ``df_stable`` (describing function), ``kp_safe`` (the largest
+    stable kp at this tau: kp_cr where Eq. 24 extends the frictionless region, else kp_max),
+    ``tau_safe`` (the largest stable tau at this kp from the first amplitude), ``envelope`` (predicted).
+    """
+
+
+def margins(disk: DiskParameters, control: ControlParameters, first_amplitude: float,
+            velocity_amplitude: float | None = None) -> Margins:
+    """How far the operating point ``(tau, kp)`` is from the limits of this disk (see :class:`Margins`).
+
+    Examples
+    --------
+    >>> from sdfric_ros.core.config import load_config
+    >>> paper = load_config()
+    >>> m = margins(paper.disk, paper.control(paper.point("A")), 0.4, 32.4593)
+    >>> round(m["kp_over_kp_max"], 3), round(m["kp_over_kp_cr"], 3), m["df_stable"], str(m["envelope"])
+    (4.998, 0.981, True, 'concave')
+    """
+    tau, kp = control.sample_period, control.kp
+    amplitude = abs(float(first_amplitude))
+    limit, _ = stability.kp_max(disk, tau)
+    critical = stability.kp_critical(disk, tau, amplitude) if amplitude > 0.0 else None
+    safe = critical if critical is not None and critical > limit else limit
+    out = Margins(kp_over_kp_max=finite_or_none(kp / limit) if limit > 0 else None,
+                  kp_over_kp_cr=finite_or_none(kp / critical) if critical else None,
+                  df_stable=(stability.df_stable(disk, control, velocity_amplitude)
+                             if velocity_amplitude else None),
+                  kp_safe=finite_or_none(safe), tau_safe=_tau_safe(disk, control, amplitude),
+                  envelope=predicted_envelope(disk, control, amplitude).envelope if kp > 0 else None)
+    return out
+
+
+def _tau_safe(disk: DiskParameters, control: ControlParameters, amplitude: float) -> float | None:
+    """The largest tau at this kp that the Eq. 24 verdict calls stable (None if none in 1e-6..1e3 tau)."""
+    if control.kp <= 0.0 or amplitude <= 0.0:
+        return None
+
+    def stable(tau: float) -> bool:
+        return stability.coulomb_stable(disk, ControlParameters(tau, control.kp, control.setpoint), amplitude)
+    taus = control.sample_period * np.geomspace(1e-6, 1e3, 91)
+    flags = [stable(float(t)) for t in taus]
+    if not flags[0]:
+        return None
+    last = max(k for k, f in enumerate(flags) if f and all(flags[:k + 1]))
+    if last == len(taus) - 1:
+        return None  # stable over the whole range: no limit found
+    lo, hi = float(taus[last]), float(taus[last + 1])
+    for _ in range(60):
+        mid = math.sqrt(lo * hi)
+        lo, hi = (mid, hi) if stable(mid) else (lo, mid)
+    return lo
+
+
 @dataclass(frozen=True)
 class RunSummary:
     """An exact simulation and the envelope of its sampled trajectory."""
@@ -183,7 +243,7 @@ def run_point(disk: DiskParameters, control: ControlParameters, initial: Initial
     RunSummary
     """
     run = simulate(disk, control, initial, duration)
-    env = estimate_envelope(run.t, run.x, setpoint=control.setpoint)
+    env = estimate_envelope(run.t, run.x, setpoint=control.setpoint, noise=0.0)  # exact: no noise
     return RunSummary(run, env)
 
 

@@ -261,7 +261,7 @@ class ControllerNode(LifecycleNodeMixin, ParameterizedNode):
         if self.lifecycle_state != "finalized":
             self.trigger_shutdown()
             # the zero torque must reach the drive before this process's participant disappears
-            self.pub_cmd.wait_for_all_acked(Duration(seconds=0.3))
+            self.pub_cmd.wait_for_all_acked(Duration(seconds=0.1))
         self._publish_diagnostics()
 
 

@@ -31,8 +31,10 @@ import numpy as np
 from sdfric_ros.bags.cdr import JointReading
 from sdfric_ros.core.contracts import DECIDED_ENVELOPES
 from sdfric_ros.core.envelope import EnvelopeEstimate, EnvelopeEstimator
+from sdfric_ros.core.identification import Identification, Identifier, with_envelope
 from sdfric_ros.core.parameters import ControlParameters, DiskParameters, InitialState
-from sdfric_ros.core.point_analysis import PredictedEnvelope, analytic, finite_or_none, predicted_envelope
+from sdfric_ros.core.point_analysis import PredictedEnvelope, analytic, finite_or_none, margins, predicted_envelope
+from sdfric_ros.core.run_report import flatten, identification_keys, run_keys
 from sdfric_ros.core.simulator import REVERSAL, STICK, propagate
 
 __all__ = ["DROP_KINDS", "Dropped", "pick_joint", "joint_values", "check_command", "DropCounter", "PlantModel", "stamp_ns",
@@ -281,11 +283,19 @@ def theory(disk: DiskParameters, control: ControlParameters, x0: float, velocity
 
 
 class MonitorLogic:
-    """Envelope estimation on header stamps, beside the theory for the current parameters."""
+    """Envelope estimation on header stamps (runs, noise, intervals), identification and margins, beside the
+    theory for the current parameters -- the keys of ``sdfric analyze`` (:mod:`sdfric_ros.core.run_report`).
+
+    ``hysteresis`` 0 and ``noise`` < 0 are automatic (estimated from the data); ``on_grid`` (sim mode: the
+    stamps are j tau) counts the samples that never arrived.  The estimator is fed the times
+    ``(stamp - first stamp) * 1e-9`` -- what ``sdfric analyze`` computes from a bag -- so both give the same
+    numbers for the same data.
+    """
 
     def __init__(self, disk: DiskParameters, control: ControlParameters, x0: float, velocity_amplitude: float,
-                 hysteresis: float = 1e-6, rest_time: float = 0.05, on_grid: bool = False) -> None:
-        self.hysteresis, self.rest_time = hysteresis, rest_time
+                 hysteresis: float = 0.0, rest_time: float = 0.05, on_grid: bool = False,
+                 noise: float = -1.0) -> None:
+        self.hysteresis, self.rest_time, self.noise = hysteresis, rest_time, noise
         self.on_grid = on_grid  # sim mode: stamps are j tau, so a skipped j is a lost sample
         self.set_parameters(disk, control, x0, velocity_amplitude)
         self.reset()
@@ -296,7 +306,9 @@ class MonitorLogic:
         self.theory = theory(disk, control, x0, velocity_amplitude)
 
     def reset(self) -> None:
-        self.estimator = EnvelopeEstimator(self.control.setpoint, self.hysteresis, self.rest_time)
+        self.estimator = EnvelopeEstimator(self.control.setpoint, self.hysteresis or None, self.rest_time,
+                                           noise=self.noise if self.noise >= 0.0 else None)
+        self.identifier = Identifier()
         self.t0: int | None = None
         self.last_stamp: int | None = None
         self.out_of_order = 0
@@ -304,8 +316,14 @@ class MonitorLogic:
         self.last_command: float | None = None
         self.n_commands = 0
         self.samples_missed = 0
+        self._runs = 1
 
-    def update(self, stamp: int, x: float) -> None:
+    def new_run(self) -> None:
+        """A reset seen outside the data (the plant's ``/plant/reset``): the next sample starts a run."""
+        self.estimator.start_run()
+        self.identifier.break_run()
+
+    def update(self, stamp: int, x: float, v: float | None = None, effort: float | None = None) -> None:
         """Feed one sample; ``stamp`` is the header stamp [ns] (never the arrival time).
 
         On the sim-mode grid (``on_grid``) the samples between two consecutive stamps that never
@@ -322,7 +340,12 @@ class MonitorLogic:
             self.samples_missed += max(0, round(stamp / tau_ns) - round(self.last_stamp / tau_ns) - 1)
         self.last_stamp = stamp
         self.last_x = x
-        self.estimator.update((stamp - self.t0) * 1e-9, x)
+        t = (stamp - self.t0) * 1e-9
+        self.estimator.update(t, x)
+        if self.estimator.n_runs != self._runs:  # the estimator started a run (a reset in the data)
+            self._runs = self.estimator.n_runs
+            self.identifier.break_run()
+        self.identifier.update(t, x, v, effort)
 
     def command(self, u: float) -> None:
         self.last_command = u
@@ -331,11 +354,16 @@ class MonitorLogic:
     def estimate(self) -> EnvelopeEstimate:
         return self.estimator.estimate()
 
+    def identification(self, e: EnvelopeEstimate) -> Identification:
+        ident = self.identifier.result()
+        return with_envelope(ident, e.r, e.r_ci, e.delta, e.delta_ci, self.control.kp, self.control.sample_period)
+
     def report(self) -> tuple[dict, bool | None]:
         """The diagnostics key/values and whether observation and theory agree (None: undecided yet).
 
-        The predicted envelope is classified from the measured first amplitude once there is one
-        (as ``sdfric analyze`` does), from ``|x0|`` before.
+        The current run is reported.  The predicted envelope is classified from the measured first
+        amplitude once there is one (as ``sdfric analyze`` does), from ``|x0|`` before; ``agree`` is
+        decided only for a confident class (``undecided`` never disagrees).
         """
         e = self.estimate()
         th = self.theory.predicted
@@ -343,12 +371,16 @@ class MonitorLogic:
             th = predicted_envelope(self.disk, self.control, e.amplitudes[0])
         agree = (e.envelope == th.envelope) if e.envelope in DECIDED_ENVELOPES else None
         kp = self.control.kp
+        ident = self.identification(e)
+        identified = identification_keys(ident)
+        disk = self.disk
+        if ident.identified and ident.inertia > 0 and (ident.viscous_damping or 0) >= 0 \
+                and (ident.coulomb_friction or 0) >= 0:
+            disk = DiskParameters(ident.inertia, ident.viscous_damping, ident.coulomb_friction)
+        first = e.amplitudes[0] if e.amplitudes else self.x0
         out = {
-            "envelope": e.envelope, "r": finite_or_none(e.r), "c": finite_or_none(e.c), "q": finite_or_none(e.q),
-            "limit_cycle_amplitude": finite_or_none(e.limit_cycle_amplitude),
-            "delta": finite_or_none(e.delta), "fc_identified": finite_or_none(e.friction(kp)),
-            "t_rest": finite_or_none(e.t_rest), "x_rest": finite_or_none(e.x_rest),
-            "n_amplitudes": len(e.amplitudes), "n_samples": e.n_samples,
+            **run_keys(e, kp, self.t0),
+            "n_runs": self.estimator.n_runs, "n_samples": self.estimator.n,
             "t_last": None if self.last_stamp is None or self.t0 is None else (self.last_stamp - self.t0) * 1e-9,
             "last_position": self.last_x, "last_command": self.last_command, "n_commands": self.n_commands,
             "repeated_stamps": self.out_of_order, "samples_missed": self.samples_missed if self.on_grid else None,
@@ -358,5 +390,8 @@ class MonitorLogic:
         for key in ("theta", "p", "sigma", "rho", "vartheta", "region", "frictionless_stable", "df_stable",
                     "coulomb_stable", "x0_cr", "kp_cr"):
             out[f"theory_{key}"] = self.theory.keys[key]
+        out.update(flatten("identified", identified))
+        out["margins_disk"] = "identified" if disk is not self.disk else "configured"
+        out.update(flatten("margins", dict(margins(disk, self.control, first, self.velocity_amplitude))))
         out["agree"] = agree
         return out, agree

@@ -13,8 +13,13 @@ rest, and beside them the theory for the current parameters
 (:func:`sdfric_ros.core.point_analysis.analytic`: frictionless, describing-function and Eq. 24 verdicts,
 x0_cr, the predicted envelope) and ``agree``.  The theory uses
 ``initial_position - setpoint`` as the initial amplitude.  Changing kp,
-setpoint or the disk at run time recomputes the theory; a new setpoint also
-restarts the estimation.
+setpoint or the disk at run time recomputes the theory; a new setpoint starts a
+new run.  The theory follows the controller named by ``controller_node`` (its
+kp, setpoint and sample_period, read from its diagnostics); the monitor's own
+values are the fallback (a real driver with another controller).  The
+estimator is the one of ``sdfric analyze`` (runs, noise and encoder step,
+rest, 95 % intervals; :mod:`sdfric_ros.core.envelope`), with the identification
+of m, b, fC and the margins (:mod:`sdfric_ros.core.run_report` keys).
 
 Bag recording (``record:=true``; ``bag_dir``, ``record_topics``, ``compression``,
 ``chunk_size``, ``flush_period``): :class:`sdfric_ros.ros.recorder.BagRecorder` adds raw
@@ -34,7 +39,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from sdfric_ros.bags.cdr import JointReader
-from sdfric_ros.core.diagnostics import LOOP_PARAMETERS, TEXT_PARAMETERS
+from sdfric_ros.core.diagnostics import LOOP_PARAMETERS, SETTING_KEYS, TEXT_PARAMETERS, from_text
 from sdfric_ros.core.parameters import ControlParameters, DiskParameters
 from sdfric_ros.ros.logic import DropCounter, MonitorLogic
 from sdfric_ros.ros.node import ERROR, OK, WARN, ParameterizedNode, diagnostic_array, startup_checks, status
@@ -54,12 +59,16 @@ class MonitorNode(ParameterizedNode):
         self.joint = self.p("joint_name")
         self._reader = JointReader(self.joint)
         self.mode = self.p("time_mode")
+        self.controller_node = self.p("controller_node").strip()
+        self.followed: dict[str, float] = {}  # kp, setpoint, sample_period from the controller's diagnostics
         self.logic = MonitorLogic(*self._theory_inputs(), hysteresis=self.p("hysteresis"),
-                                  rest_time=self.p("rest_time"), on_grid=self.mode == "sim")
+                                  rest_time=self.p("rest_time"), on_grid=self.mode == "sim", noise=self.p("noise"))
         self.drops = DropCounter()
         self.command_drops = DropCounter()
         self.add_post_set_parameters_callback(self._on_parameters)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE)
+        if self.controller_node:  # the theory follows the controller's gains (a real driver's may not publish)
+            self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, RELIABLE)
         self.create_subscription(JointState, "/joint_states", self._on_state, RELIABLE_ALL, raw=True)
         # the applied torque comes with each state (JointState effort: the plant's, ros2_control's); only for a
         # driver without it does the monitor listen to the commands
@@ -77,23 +86,45 @@ class MonitorNode(ParameterizedNode):
             return 0, 0
         return 1, int(self.recorder.matched_publishers(topic) > 0)
 
+    def _control_value(self, name: str) -> float:
+        """The controller's value of ``kp``/``setpoint``/``sample_period`` once it reported one, else ours."""
+        return self.followed.get(name, self.p(name))
+
     def _theory_inputs(self) -> tuple[DiskParameters, ControlParameters, float, float]:
         disk = DiskParameters(self.p("inertia"), self.p("viscous_damping"), self.p("coulomb_friction"))
-        control = ControlParameters(self.p("sample_period"), self.p("kp"), self.p("setpoint"), self.p("max_effort"))
-        return disk, control, self.p("initial_position") - self.p("setpoint"), self.p("velocity_amplitude")
+        setpoint = self._control_value("setpoint")
+        control = ControlParameters(self._control_value("sample_period"), self._control_value("kp"), setpoint,
+                                    self.p("max_effort"))
+        return disk, control, self.p("initial_position") - setpoint, self.p("velocity_amplitude")
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        """The followed controller's kp, setpoint and sample_period (its status carries ``node`` = its name)."""
+        for st in msg.status:
+            values = {kv.key: kv.value for kv in st.values}
+            if values.get("node") != self.controller_node:
+                continue
+            found = {}
+            for name in ("kp", "setpoint", "sample_period"):
+                value = from_text(values.get(name, ""), tolerant=True)
+                if value is not None:
+                    found[name] = value
+            if found and found != {k: self.followed.get(k) for k in found}:
+                self.followed.update(found)
+                self._on_parameters([])
 
     def _on_parameters(self, params: list) -> None:
         old_setpoint = self.logic.control.setpoint
         self.logic.set_parameters(*self._theory_inputs())
-        if self.logic.control.setpoint != old_setpoint:
-            self.logic.reset()
+        if self.logic.control.setpoint != old_setpoint:  # a new setpoint: a new run about it
+            self.logic.estimator.setpoint = self.logic.control.setpoint
+            self.logic.new_run()
 
     def _on_state(self, data: bytes) -> None:
         reading = self.joint_reading(data, self._reader, self.drops)
         if reading is None:
             return
-        stamp, x, _, effort = reading
-        self.logic.update(stamp, x)
+        stamp, x, v, effort = reading
+        self.logic.update(stamp, x, v, effort)
         if effort is not None:
             self.logic.command(effort)
         elif self._commands is None:
@@ -113,6 +144,8 @@ class MonitorNode(ParameterizedNode):
         th = values["theory_envelope"]
         if values["n_samples"] == 0:
             level, message = WARN, f"no state of '{self.joint}' yet"
+        elif env == "undecided":
+            level, message = OK, f"observed envelope undecided (95 % interval of q spans a class limit); theory {th}"
         elif agree is None:
             level, message = OK, f"observed {env}; theory {th}"
         elif agree:
@@ -125,13 +158,20 @@ class MonitorNode(ParameterizedNode):
         if values.get("samples_missed"):
             level = max(level, WARN)
             message += f"; {values['samples_missed']} samples never arrived"
+        for warning in values.get("warnings") or ():
+            level = max(level, WARN)
+            message += f"; {warning}"
+        if values.get("n_runs", 1) > 1:
+            message += f" (run {values['run']})"
         if self.recorder is not None:
             rec = self.recorder.status()
             if "bag_error" in rec:
                 level = max(level, ERROR)
                 message += f"; recording failed: {rec['bag_error']}"
         # the parameters the theory used, so a recorded bag carries them (sdfric analyze reads these)
-        params = [*((name, self.p(name)) for name in TEXT_PARAMETERS), *((name, self.p(name)) for name in LOOP_PARAMETERS)]
+        params = [*((name, self.p(name)) for name in TEXT_PARAMETERS),
+                  *((name, self._control_value(name) if name in ("kp", "setpoint", "sample_period")
+                     else self.p(SETTING_KEYS.get(name, name))) for name in LOOP_PARAMETERS)]
         items = [*self.identity(), ("joint", self.joint), *params, *values.items(), *self.drops.items(),
                  *self.command_drops.items("dropped_command"),
                  *(self.recorder.status().items() if self.recorder is not None else ())]

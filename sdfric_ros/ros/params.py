@@ -121,8 +121,12 @@ _ALL = [
     # monitor only
     _f("velocity_amplitude", TABLE1_VELOCITY_AMPLITUDE,
        "describing-function velocity amplitude V [rad/s] (Table 1)"),
-    _f("hysteresis", 1e-6, "envelope estimator: reversal hysteresis [rad] (above the sensor noise)", 0.0, 1e3,
-       read_only=True),
+    _f("hysteresis", 0.0, "envelope estimator: reversal hysteresis [rad] (0: automatic, 8 sigma-hat or 3 encoder "
+       "counts)", 0.0, 1e3, read_only=True),
+    _f("noise", -1.0, "envelope estimator: position noise sigma [rad] (-1: estimated from the data; 0: noise-free)",
+       -1.0, 1e3, read_only=True),
+    Spec("controller_node", str, "/controller", "the controller whose kp, setpoint and sample_period the theory "
+         "follows (its diagnostics); empty: the monitor's own values", read_only=True, empty_ok=True),
     _f("rest_time", 0.05, "envelope estimator: standstill this long counts as rest [s]", 0.0, 1e6, low_open=True,
        read_only=True),
     # recording (monitor, standalone recorder); read-only: a bag is configured once
@@ -154,7 +158,8 @@ PLANT = ("inertia", "viscous_damping", "coulomb_friction", "initial_position", "
 CONTROLLER = ("joint_name", "time_mode", "sample_period", "kp", "setpoint", "max_effort", "diagnostic_period",
               "autostart")
 MONITOR = ("joint_name", "time_mode", "inertia", "viscous_damping", "coulomb_friction", "initial_position",
-           "sample_period", "kp", "setpoint", "max_effort", "velocity_amplitude", "hysteresis", "rest_time",
+           "sample_period", "kp", "setpoint", "max_effort", "velocity_amplitude", "hysteresis", "noise", "rest_time",
+           "controller_node",
            "diagnostic_period", *RECORDING)
 
 

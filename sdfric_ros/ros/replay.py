@@ -10,9 +10,14 @@ published before it, so nodes with ``use_sim_time`` follow the bag's clock (do
 not replay the bag's own /clock topic at the same time: it is skipped then).
 Publishers are reliable, keep-all, so a live monitor receives every message; it
 computes from the header stamps, hence its verdict equals ``sdfric analyze``
-of the same bag.  SIGINT/SIGTERM stop the replay cleanly.
+of the same bag.  By default the replay waits (``--wait-timeout``) until the
+JointState topics have a matched reader (``--wait-subscribers 0``: start at
+once; messages published before a reader matched are lost to it), and at the
+end it reports the messages published and whether every reader acknowledged
+them.  SIGINT/SIGTERM stop the replay cleanly.
 
-Exit status: 0 done; 2 bad input (one line ``replay: error: ...``); 130 interrupted.
+Exit status: 0 done; 1 not all messages acknowledged, or no subscriber within the timeout; 2 bad input (one
+line ``replay: error: ...``); 130 interrupted.
 """
 
 from __future__ import annotations
@@ -47,9 +52,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rate", type=float, default=1.0, help="playback speed factor (0: no delays) [default 1]")
     p.add_argument("--clock", action="store_true", help="publish /clock from the recorded times")
     p.add_argument("--topics", nargs="+", metavar="T", help="only these topics (default: all)")
-    p.add_argument("--wait-subscribers", type=int, default=0, metavar="N",
+    p.add_argument("--wait-subscribers", type=int, default=1, metavar="N",
                    help="before starting, wait until the JointState topics (all topics if there is "
-                        "none) have N subscribers each")
+                        "none) have N subscribers each [default 1; 0: start at once]")
     p.add_argument("--wait-timeout", type=float, default=30.0, metavar="S",
                    help="give up waiting for subscribers after S seconds [default 30]")
     return p
@@ -72,6 +77,10 @@ class Replay:
         args = build_parser().parse_args(remove_ros_args(list(argv))[1:])
         if not args.rate >= 0.0:
             raise UsageError(f"--rate = {args.rate!r} must be >= 0 (0: as fast as possible)")
+        if args.wait_subscribers < 0:
+            raise UsageError(f"--wait-subscribers = {args.wait_subscribers} must be >= 0 (0: do not wait)")
+        if not args.wait_timeout > 0.0:
+            raise UsageError(f"--wait-timeout = {args.wait_timeout!r} must be > 0 [s]")
         bag = read_bag(args.bag, topics=args.topics)
         if args.topics:
             missing = [t for t in args.topics if t not in bag.topics]
@@ -149,9 +158,15 @@ class Replay:
                 last_clock = ts
             self.pubs[topic].publish(data)
             self.sent += 1
-        for p in [*self.pubs.values(), *([self.clock_pub] if self.clock_pub else [])]:
-            p.wait_for_all_acked(Duration(seconds=10))
-        print(f"{PROG}: published {self.sent} messages from {self.bag.path}", file=sys.stderr)
+        acked = all([p.wait_for_all_acked(Duration(seconds=10))
+                     for p in [*self.pubs.values(), *([self.clock_pub] if self.clock_pub else [])]])
+        readers = {t: p.get_subscription_count() for t, p in self.pubs.items()}
+        delivery = ("every one acknowledged by every reader" if acked else
+                    "NOT all acknowledged within 10 s (a reader left or lags)")
+        print(f"{PROG}: published {self.sent} messages from {self.bag.path}; {delivery}; readers per topic: "
+              + ", ".join(f"{t} {n}" for t, n in readers.items()), file=sys.stderr)
+        if not acked and not interrupted:
+            return 1
         return 130 if interrupted else 0
 
 

@@ -1,0 +1,139 @@
+"""The measurement noise and the encoder step of a position signal, estimated online from the data.
+
+:class:`NoiseEstimator` gives sigma-hat, the standard deviation of white position
+noise: the second differences ``x[j] - 2 x[j-1] + x[j-2]`` are cut into windows of
+:data:`WINDOW`; each window's robust scale (1.4826 MAD / sqrt 6: the second
+difference of white noise has variance 6 sigma^2) goes into a histogram, and
+sigma-hat is its :data:`QUANTILE`.  Windows where the disk stands still measure the
+noise alone; windows in motion also see the signal's own curvature, so they can
+only make sigma-hat larger -- an overestimate, which is the safe side for a
+hysteresis.
+
+:class:`LatticeEstimator` gives q-hat, the encoder step, when the positions lie on a
+lattice: every step between consecutive samples since the smallest one appeared
+is an integer multiple of it (within float rounding), for at least
+:data:`LATTICE_MIN_STEPS` steps; else 0.
+
+Both are fed one sample at a time and depend only on the order of the samples, so
+the monitor (sample by sample) and ``sdfric analyze`` (a whole bag) get the same
+values from the same data.
+
+Examples
+--------
+>>> import numpy as np
+>>> rng = np.random.default_rng(1)
+>>> noise = NoiseEstimator()
+>>> for x in 0.3 + 2e-4 * rng.standard_normal(4000):
+...     _ = noise.update(float(x))
+>>> round(noise.sigma() / 2e-4, 1)   # a low quantile of noisy window scales: a little under sigma
+0.8
+>>> lattice = LatticeEstimator()
+>>> for k in rng.integers(-3, 4, 500).cumsum():
+...     lattice.update(float(k) * 2 * np.pi / 4096)
+>>> lattice.quantum() * 4096 / (2 * np.pi)
+1.0
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["WINDOW", "QUANTILE", "NoiseEstimator", "LatticeEstimator"]
+
+#: Third differences per window.
+WINDOW = 32
+#: sigma-hat is this quantile of the window scales (quiet windows are at the bottom).
+QUANTILE = 0.2
+#: Steps on the lattice needed before q-hat is believed.
+LATTICE_MIN_STEPS = 50
+#: Fraction of the steps that must be integer multiples of q-hat.
+LATTICE_FRACTION = 0.99
+_MAX_COUNTS = 1e6  # a step of more counts than this is not an encoder's
+_BINS_PER_DECADE = 100
+_LOG_LOW, _LOG_HIGH = -16, 4  # window scales outside are clipped to the end bins
+_N_BINS = (_LOG_HIGH - _LOG_LOW) * _BINS_PER_DECADE
+_SCALE = 1.4826 / math.sqrt(20.0)
+_HALF = WINDOW // 2
+
+
+class NoiseEstimator:
+    """sigma-hat of white position noise from windows of third differences (see the module docstring)."""
+
+    def __init__(self) -> None:
+        self.counts = np.zeros(_N_BINS, dtype=np.int64)
+        self.zero_windows = 0  # windows whose scale is exactly 0 (a noise-free standstill)
+        self.n_windows = 0
+        self._x1: float | None = None
+        self._x2: float | None = None
+        self._x3: float | None = None
+        self._window: list[float] = []
+
+    def update(self, x: float) -> bool:
+        """Feed one position; True when a window was completed (sigma-hat may have changed)."""
+        x1, x2, x3 = self._x1, self._x2, self._x3
+        self._x3, self._x2, self._x1 = x2, x1, x
+        if x3 is None:
+            return False
+        window = self._window
+        window.append(x - 3.0 * (x1 - x2) - x3)
+        if len(window) < WINDOW:
+            return False
+        window.sort()
+        median = 0.5 * (window[_HALF - 1] + window[_HALF])
+        deviations = sorted(abs(d - median) for d in window)
+        self._add(_SCALE * 0.5 * (deviations[_HALF - 1] + deviations[_HALF]))
+        window.clear()
+        return True
+
+    def _add(self, scale: float) -> None:
+        self.n_windows += 1
+        if scale <= 0.0:
+            self.zero_windows += 1
+            return
+        k = int((math.log10(scale) - _LOG_LOW) * _BINS_PER_DECADE)
+        self.counts[min(max(k, 0), _N_BINS - 1)] += 1
+
+    def sigma(self) -> float | None:
+        """sigma-hat [rad] (None before the first window; 0 when the quantile window is noise-free)."""
+        if self.n_windows == 0:
+            return None
+        rank = QUANTILE * (self.n_windows - 1)
+        if rank < self.zero_windows:
+            return 0.0
+        k = int(np.searchsorted(np.cumsum(self.counts), rank - self.zero_windows, side="right"))
+        return 10.0 ** (_LOG_LOW + (min(k, _N_BINS - 1) + 0.5) / _BINS_PER_DECADE)
+
+
+class LatticeEstimator:
+    """q-hat, the encoder step, if every step between samples is a multiple of the smallest one."""
+
+    def __init__(self) -> None:
+        self._prev: float | None = None
+        self.step = math.inf  # the smallest non-zero step seen (the candidate q)
+        self.n_steps = 0  # non-zero steps checked against the candidate
+        self.n_on = 0  # of those, integer multiples of it
+
+    def update(self, x: float) -> None:
+        prev, self._prev = self._prev, x
+        if prev is None:
+            return
+        d = abs(x - prev)
+        if d == 0.0:
+            return
+        q = self.step
+        if d < q * (1.0 - 1e-6):
+            # a smaller step: the new candidate; steps counted against the old one may fit it differently
+            self.n_steps = self.n_on = 0
+            self.step = q = d
+        self.n_steps += 1
+        counts = d / q
+        if counts <= _MAX_COUNTS and abs(counts - round(counts)) <= 1e-6 * max(1.0, counts):
+            self.n_on += 1
+
+    def quantum(self) -> float:
+        """q-hat [rad], or 0 when the positions are not on a lattice (or too few steps were seen)."""
+        if self.n_steps < LATTICE_MIN_STEPS or self.n_on < LATTICE_FRACTION * self.n_steps:
+            return 0.0
+        return self.step
