@@ -364,11 +364,12 @@ class EnvelopeEstimator:
 
     def _confirm(self, run: _Run, ext: _Extreme, kind: int) -> None:
         swing = abs(ext.x - run.extrema[-1][1]) if run.extrema else math.inf
-        t_peak, x_peak = self._refine(ext, kind, swing)
+        t_peak, x_peak = self._refine(ext, kind, swing, run.first_index)
         run.extrema.append((t_peak, x_peak))
         run.kinds.append(kind)
 
-    def _refine(self, ext: _Extreme, kind: int, swing: float = math.inf) -> tuple[float, float]:
+    def _refine(self, ext: _Extreme, kind: int, swing: float = math.inf, first_index: int = 0
+                ) -> tuple[float, float]:
         """The extreme's time and position: an LS parabola, plateau middle, or the raw sample.
 
         Two stages: a parabola through the samples within ``h`` of the extreme sample gives the vertex
@@ -382,18 +383,19 @@ class EnvelopeEstimator:
         k = ext.index - buf[0][2]
         if k < 0 or k >= n:
             return ext.t, ext.x
+        first = max(0, first_index - buf[0][2])  # never across the start of the run (a reset)
         h = self._h or 0.0
         width = min(REFINE_WIDTH * h, REFINE_FRACTION * 0.5 * swing)
         quantum = self.lattice.quantum()
         if quantum > 0.0:  # an encoder: interpolate across more counts (its error is q, not the parabola's)
             width = max(width, min(LATTICE_COUNTS * quantum, LATTICE_FRACTION * 0.5 * swing))
         lo = k
-        while lo > 0 and kind * (ext.x - buf[lo - 1][1]) <= h:
+        while lo > first and kind * (ext.x - buf[lo - 1][1]) <= h:
             lo -= 1
         hi = k
         while hi < n - 1 and kind * (ext.x - buf[hi + 1][1]) <= h:
             hi += 1
-        lo, hi = min(lo, max(k - 1, 0)), max(hi, min(k + 1, n - 1))
+        lo, hi = min(lo, max(k - 1, first)), max(hi, min(k + 1, n - 1))
         ts = np.array([buf[i][0] for i in range(lo, hi + 1)]) - ext.t
         xs = np.array([buf[i][1] for i in range(lo, hi + 1)])
         equal = xs == ext.x
@@ -402,14 +404,14 @@ class EnvelopeEstimator:
             return ext.t + 0.5 * (ts[equal][0] + ts[equal][-1]), ext.x
         if xs.size < 3 or k == lo or k == hi:
             return ext.t, ext.x  # one-sided (the start of the run): the sample itself
-        first = _vertex(ts, xs, kind)
-        if first is None:
+        stage1 = _vertex(ts, xs, kind)
+        if stage1 is None:
             return ext.t, ext.x
-        t_peak, x_peak, curvature = first
+        t_peak, x_peak, curvature = stage1
         if width > 0.0:
             reach = math.sqrt(width / abs(curvature))
             lo2, hi2 = k, k
-            while lo2 > 0 and buf[lo2 - 1][0] - ext.t >= t_peak - reach:
+            while lo2 > first and buf[lo2 - 1][0] - ext.t >= t_peak - reach:
                 lo2 -= 1
             while hi2 < n - 1 and buf[hi2 + 1][0] - ext.t <= t_peak + reach:
                 hi2 += 1
