@@ -38,6 +38,7 @@ bench: $(STAMP)
 	$(VENV)/bin/sdfric bench sim --markdown BENCHMARKS.md
 	$(VENV)/bin/sdfric bench chart --markdown BENCHMARKS.md
 	$(VENV)/bin/sdfric bench bag --repeat 2 --markdown BENCHMARKS.md
+	$(VENV)/bin/sdfric bench estimator --markdown BENCHMARKS.md
 
 # the ROS suites (about 25 minutes: signals under load, a 1,000,000-sample soak, 10 minutes realtime)
 bench-ros: $(STAMP)

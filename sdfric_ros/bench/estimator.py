@@ -1,0 +1,181 @@
+"""``sdfric bench estimator``: accuracy of the envelope estimator and of the identification on drive-like data.
+
+Exact runs at the paper's points A, C, D, E, B (x0 = 0.4 rad) sampled at 1 kHz, with Gaussian position
+noise or an encoder (rounding, random zero, optionally 0.3 counts of flicker), ten seeds per cell.
+Against the exact run (its reversal events fitted by the same map): the share of right / undecided /
+wrong classes, the largest error of n, the bias and spread of r and of fC, t_rest's largest error, and how
+often the 95 % intervals of r and fC cover the truth.  Then the identification of m, b, fC from torque
+and velocity (position noise 1e-5 rad, velocity noise 1e-2 rad/s): this package's (m from chunked interval
+equations, b and fC from the envelope) beside the velocity-only interval map
+``v[j+1] = a v[j] + g u[j] - g fC sgn v[j]`` (least squares, the obvious alternative).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from sdfric_ros.bench.common import machine_line
+from sdfric_ros.core.config import load_config
+from sdfric_ros.core.envelope import estimate_envelope
+from sdfric_ros.core.halfcycle_fit import fit_map
+from sdfric_ros.core.identification import identify, with_envelope
+from sdfric_ros.core.point_analysis import predicted_envelope
+from sdfric_ros.core.progress import Progress
+from sdfric_ros.core.simulator import REVERSAL, STICK, simulate
+
+__all__ = ["bench_estimator", "interval_map"]
+
+POINTS = ("A", "C", "D", "E", "B")
+NOISE = (1e-6, 1e-5, 1e-4, 3e-4, 1e-3, 3e-3)
+ENCODERS = ((10, 0.0), (12, 0.0), (12, 0.3), (16, 0.3), (20, 0.0), (8, 0.0))
+SEEDS = 10
+RATE = 1000.0
+DURATION = 3.0
+
+
+def _run(point: str):
+    paper = load_config()
+    p = paper.point(point)
+    control = paper.control(p)
+    run = simulate(paper.disk, control, paper.initial, DURATION)
+    t = np.arange(0.0, DURATION, 1.0 / RATE)
+    x, v = run.dense(t)
+    u = run.u[np.minimum((t / p.sample_period + 1e-9).astype(np.int64), run.n_samples - 1)]
+    xs = [paper.initial.position] + [e.x for e in run.events if e.kind in (REVERSAL, STICK)]
+    truth = fit_map(np.array([((-1) ** k) * value for k, value in enumerate(xs)]))
+    expected = predicted_envelope(paper.disk, control, 0.4).envelope
+    return paper, p, run, t, x, v, u, truth, len(xs), expected
+
+
+def _distort(x: np.ndarray, rng: np.random.Generator, sigma: float = 0.0, bits: int = 0,
+             flicker: float = 0.0) -> np.ndarray:
+    y = x + sigma * rng.standard_normal(x.size) if sigma else x.copy()
+    if bits:
+        q = 2 * math.pi / 2**bits
+        zero = rng.uniform(0.0, q)
+        y = q * np.round((y + zero + flicker * q * rng.standard_normal(x.size)) / q) - zero
+    return y
+
+
+def interval_map(t: np.ndarray, v: np.ndarray, u: np.ndarray) -> tuple[float, float, float] | None:
+    """m, b, fC from the velocity-only interval map (equal-torque intervals of one sign, uniform dt)."""
+    dt = float(np.median(np.diff(t)))
+    use = (u[1:] == u[:-1]) & (np.sign(v[1:]) == np.sign(v[:-1])) & (np.abs(v[:-1]) > 0.1)
+    if np.count_nonzero(use) < 10:
+        return None
+    A = np.column_stack([v[:-1][use], u[:-1][use], -np.sign(v[:-1][use])])
+    (a, g, gfc), *_ = np.linalg.lstsq(A, v[1:][use], rcond=None)
+    if not 0.0 < a < 1.0 or g <= 0.0:
+        return None
+    beta = -math.log(a) / dt
+    b = (1.0 - a) / g
+    return b / beta, b, gfc / g
+
+
+def _cell(point_data, sigma=0.0, bits=0, flicker=0.0) -> dict:
+    paper, p, run, t, x, v, u, truth, n_exact, expected = point_data
+    fc = paper.disk.coulomb_friction
+    out = {"right": 0, "undecided": 0, "wrong": 0, "dn": 0, "r": [], "fc": [], "t_rest": [], "cover_r": 0,
+           "cover_fc": 0, "fits": 0}
+    for seed in range(SEEDS):
+        rng = np.random.default_rng(1000 * seed + 7)
+        e = estimate_envelope(t, _distort(x, rng, sigma, bits, flicker))
+        if e.envelope == expected:
+            out["right"] += 1
+        elif e.envelope in ("undecided", "too_few_cycles"):
+            out["undecided"] += 1
+        else:
+            out["wrong"] += 1
+        out["dn"] = max(out["dn"], abs(len(e.amplitudes) - n_exact))
+        if e.r is not None and e.delta is not None:
+            out["fits"] += 1
+            out["r"].append(e.r - truth.r)
+            out["fc"].append(e.friction(p.kp) / fc - 1.0)
+            if e.r_ci is not None and e.r_ci[0] <= truth.r <= e.r_ci[1]:
+                out["cover_r"] += 1
+            ci = e.friction_ci(p.kp)
+            if ci is not None and ci[0] <= fc <= ci[1]:
+                out["cover_fc"] += 1
+        if e.t_rest is not None and run.t_rest is not None:
+            out["t_rest"].append(e.t_rest - run.t_rest)
+    return out
+
+
+def _row(label: str, c: dict) -> str:
+    r, fc = np.asarray(c["r"]), np.asarray(c["fc"])
+    rest = np.abs(np.asarray(c["t_rest"])) if c["t_rest"] else None
+    fits = max(c["fits"], 1)
+    return (f"| {label} | {c['right']} / {c['undecided']} / {c['wrong']} | {c['dn']} | "
+            + (f"{r.mean():+.1e} | {r.std():.1e} | {100 * fc.mean():+.2f} | {100 * fc.std():.2f} | "
+               if r.size else "- | - | - | - | ")
+            + (f"{1e3 * rest.max():.1f} | " if rest is not None and rest.size else "- | ")
+            + f"{100 * c['cover_r'] / fits:.0f} | {100 * c['cover_fc'] / fits:.0f} |")
+
+
+def bench_estimator(repeat: int) -> str:
+    """The accuracy tables (``repeat`` is not used: every cell has ten seeds)."""
+    t0 = time.perf_counter()
+    data = {point: _run(point) for point in POINTS}
+    cells = [(point, "noise", s) for point in POINTS for s in NOISE] + \
+            [(point, "encoder", enc) for point in POINTS for enc in ENCODERS]
+    lines = [f"Machine: {machine_line()}. Exact runs at A, C, D, E, B (x0 = 0.4 rad), {DURATION:g} s at "
+             f"{RATE:g} Hz; {SEEDS} seeds per row. Class: right / undecided / wrong (wrong must be 0); |dn|: the "
+             "largest error of the number of half-cycle amplitudes; r: bias and spread against the exact run's; "
+             "fC = kp c / (1 + r): bias and spread [%]; t_rest: largest error [ms] against the exact stop; "
+             "coverage: how often the 95 % intervals of r and of fC hold the true value [%].",
+             "",
+             "| point, data | class r/u/w | \\|dn\\| | r bias | r sd | fC bias [%] | fC sd [%] | t_rest max [ms] | "
+             "cover r [%] | cover fC [%] |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    with Progress("estimator accuracy") as bar:
+        for k, (point, kind, value) in enumerate(cells):
+            if kind == "noise":
+                label = f"{point}, sigma {value:g} rad"
+                c = _cell(data[point], sigma=value)
+            else:
+                bits, flicker = value
+                label = f"{point}, encoder 2^{bits}" + (f" + {flicker:g} count flicker" if flicker else "")
+                c = _cell(data[point], bits=bits, flicker=flicker)
+            lines.append(_row(label, c))
+            bar((k + 1) / len(cells))
+    lines += ["",
+              "Identification from torque and velocity (position noise 1e-5 rad, velocity noise 1e-2 rad/s, "
+              f"{SEEDS} seeds): relative error mean +- spread [%] and coverage of the 95 % intervals; beside the "
+              "velocity-only interval map (no intervals).",
+              "",
+              "| point | m [%] | b [%] | fC [%] | coverage m / b / fC | interval map: m [%] | b [%] | fC [%] |",
+              "|---|---|---|---|---|---|---|---|"]
+    truth = None
+    for point in POINTS:
+        paper, p, run, t, x, v, u, _, _, _ = data[point]
+        truth = (paper.disk.inertia, paper.disk.viscous_damping, paper.disk.coulomb_friction)
+        ours, theirs, cover = [], [], [0, 0, 0]
+        for seed in range(SEEDS):
+            rng = np.random.default_rng(seed)
+            xs = x + 1e-5 * rng.standard_normal(x.size)
+            vs = v + 1e-2 * rng.standard_normal(v.size)
+            e = estimate_envelope(t, xs)
+            ident = with_envelope(identify(t, xs, vs, u), e.r, e.r_ci, e.delta, e.delta_ci, p.kp, p.sample_period)
+            values = (ident.inertia, ident.viscous_damping, ident.coulomb_friction)
+            cis = (ident.inertia_ci, ident.viscous_damping_ci, ident.coulomb_friction_ci)
+            if None not in values:
+                ours.append([100 * (val / tr - 1) for val, tr in zip(values, truth)])
+                for k, (ci, tr) in enumerate(zip(cis, truth)):
+                    cover[k] += ci is not None and ci[0] <= tr <= ci[1]
+            alt = interval_map(t, vs, u)
+            if alt is not None:
+                theirs.append([100 * (val / tr - 1) for val, tr in zip(alt, truth)])
+
+        def fmt(rows: list, k: int) -> str:
+            if not rows:
+                return "-"
+            col = np.asarray(rows)[:, k]
+            return f"{col.mean():+.3f} +- {col.std():.3f}"
+        lines.append(f"| {point} | {fmt(ours, 0)} | {fmt(ours, 1)} | {fmt(ours, 2)} | "
+                     f"{cover[0]}/{cover[1]}/{cover[2]} of {len(ours)} | {fmt(theirs, 0)} | {fmt(theirs, 1)} | "
+                     f"{fmt(theirs, 2)} |")
+    lines += ["", f"Wall time of this suite: {time.perf_counter() - t0:.0f} s."]
+    return "\n".join(lines)
