@@ -161,7 +161,8 @@ def time_to_zero_velocity(v: np.ndarray, force: np.ndarray, m: np.ndarray, b: np
 
 
 def propagate_batch(x: np.ndarray, v: np.ndarray, u: np.ndarray, dt: np.ndarray, m: np.ndarray,
-                    b: np.ndarray, fc: np.ndarray, viscous: np.ndarray | bool | None = None
+                    b: np.ndarray, fc: np.ndarray, viscous: np.ndarray | bool | None = None,
+                    fs: np.ndarray | None = None
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Advance every cell exactly by its ``dt`` with its torque ``u`` held (the vectorised :func:`propagate`).
 
@@ -171,6 +172,8 @@ def propagate_batch(x: np.ndarray, v: np.ndarray, u: np.ndarray, dt: np.ndarray,
         State, held torque, interval and disk per cell.
     viscous : ndarray of bool, bool or None
         b > 0 per cell (computed when None).
+    fs : ndarray, optional
+        Static friction per cell (None: fc): at zero velocity a cell sticks while ``|u| <= fs``.
 
     Returns
     -------
@@ -190,8 +193,10 @@ def propagate_batch(x: np.ndarray, v: np.ndarray, u: np.ndarray, dt: np.ndarray,
     if viscous is None:
         pos = b > 0.0
         viscous = True if pos.all() else (False if not pos.any() else pos)
+    if fs is None:
+        fs = fc
     at_rest = v == 0.0
-    stuck = at_rest & (np.abs(u) <= fc)
+    stuck = at_rest & (np.abs(u) <= fs)
     s = np.where(at_rest, _sign(u), _sign(v))
     force = u - fc * s
     t_zero = time_to_zero_velocity(v, force, m, b, viscous)
@@ -206,7 +211,7 @@ def propagate_batch(x: np.ndarray, v: np.ndarray, u: np.ndarray, dt: np.ndarray,
     if idx.size:
         mi, bi, fci, ui, tz = m[idx], b[idx], fc[idx], u[idx], t_zero[idx]
         xz, _ = slip(x[idx], v[idx], force[idx], tz, mi, bi)
-        sticks = np.abs(ui) <= fci
+        sticks = np.abs(ui) <= fs[idx]
         s2 = _sign(ui)
         x2, v2 = slip(xz, np.zeros_like(xz), ui - fci * s2, dt[idx] - tz, mi, bi)
         x_new[idx] = np.where(sticks, xz, x2)
@@ -225,6 +230,8 @@ def n_samples_for(duration: float, sample_period: np.ndarray) -> np.ndarray:
 def simulate_batch(inertia: ArrayLike, viscous_damping: ArrayLike, coulomb_friction: ArrayLike,
                    sample_period: ArrayLike, kp: ArrayLike, x0: ArrayLike, v0: ArrayLike = 0.0, *,
                    duration: float, setpoint: ArrayLike = 0.0, max_effort: ArrayLike = math.inf,
+                   static_friction: ArrayLike | None = None, kd: ArrayLike = 0.0, input_delay: ArrayLike = 0.0,
+                   position_quantum: ArrayLike = 0.0,
                    growth_factor: float = 1.02, stop_growing: bool = True, record: bool = False,
                    progress: Callable[[float], None] | None = None) -> BatchResult:
     """Exact simulation of Eq. 1 for every cell of broadcast parameter arrays (SI units).
@@ -240,7 +247,13 @@ def simulate_batch(inertia: ArrayLike, viscous_damping: ArrayLike, coulomb_frict
     duration : float
         Simulated time per cell [s].
     setpoint, max_effort : array_like
-        x_d [rad] and the torque clamp [N m] of the P law ``u = clamp(-kp (x - x_d))``.
+        x_d [rad] and the torque clamp [N m] of the law ``u = clamp(-kp (x^ - x_d) - kd (x^ - x^_prev)/tau)``.
+    static_friction : array_like, optional
+        fS [N m] >= fC (None: fC): the breakaway torque at zero velocity.
+    kd, input_delay, position_quantum : array_like
+        The derivative gain [N m s/rad], the delay d [s] after which a command acts, the encoder quantum q
+        [rad] of the position the controller sees (all 0: the paper's loop) -- as
+        :class:`~sdfric_ros.core.parameters.ControlParameters`.
     growth_factor : float
         A half-cycle amplitude this many times the first one means ``GROWING``.
     stop_growing : bool
@@ -263,7 +276,9 @@ def simulate_batch(inertia: ArrayLike, viscous_damping: ArrayLike, coulomb_frict
     duration = check_real("duration", duration, low=0.0)
     growth_factor = check_real("growth_factor", growth_factor, low=1.0)
     columns, shape = _broadcast_inputs(inertia, viscous_damping, coulomb_friction, sample_period, kp, x0, v0,
-                                       setpoint, max_effort)
+                                       setpoint, max_effort,
+                                       coulomb_friction if static_friction is None else static_friction,
+                                       kd, input_delay, position_quantum)
     n_cells = columns["m"].size
     n_total = n_samples_for(duration, columns["tau"]) if n_cells else np.zeros(0, np.int64)
     n_max = int(n_total.max()) if n_cells else 0
@@ -278,9 +293,18 @@ def simulate_batch(inertia: ArrayLike, viscous_damping: ArrayLike, coulomb_frict
     step_report = max(1, n_max // 100)
     j = 0
     while cells.size and j < n_max:
-        u = -cells.col["kp"] * (cells.x - cells.col["xd"])
+        col = cells.col
+        seen = cells.x if not cells.quantized else _quantize(cells.x, col["q"])
+        u = -col["kp"] * (seen - col["xd"])
+        if cells.pd:
+            if j > 0:  # x^_{-1} = x^_0: no derivative term at the first sample
+                u = u - col["kd"] * (seen - col["prev"]) / col["tau"]
+            col["moved"] = seen != col["prev"] if j > 0 else np.zeros(cells.size, bool)
+            col["prev"] = seen
         if clamp:
-            u = np.clip(u, -cells.col["umax"], cells.col["umax"])
+            u = np.clip(u, -col["umax"], col["umax"])
+        if cells.delayed:
+            cells.hist[:, j % cells.hist.shape[1]] = u
         if record:
             out.record(cells, j)
         u = _finish_at_sample(cells, out, u, j)
@@ -297,10 +321,19 @@ def simulate_batch(inertia: ArrayLike, viscous_damping: ArrayLike, coulomb_frict
     return out.result(shape)
 
 
-_INPUTS = ("m", "b", "fc", "tau", "kp", "x", "v", "xd", "umax")
+def _quantize(x: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """``q floor(x/q + 1/2)`` where q > 0, x where q = 0 (:meth:`ControlParameters.measure`)."""
+    positive = q > 0.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(positive, q * np.floor(x / np.where(positive, q, 1.0) + 0.5), x)
+
+
+_INPUTS = ("m", "b", "fc", "tau", "kp", "x", "v", "xd", "umax", "fs", "kd", "delay", "q")
 _CHECKS = (("inertia", "m", lambda a: a > 0), ("viscous_damping", "b", lambda a: a >= 0),
            ("coulomb_friction", "fc", lambda a: a >= 0), ("sample_period", "tau", lambda a: a > 0),
-           ("kp", "kp", lambda a: a >= 0), ("max_effort", "umax", lambda a: a > 0))
+           ("kp", "kp", lambda a: a >= 0), ("max_effort", "umax", lambda a: a > 0),
+           ("kd", "kd", lambda a: (a >= 0) & np.isfinite(a)), ("input_delay", "delay", lambda a: (a >= 0) & (a <= 10)),
+           ("position_quantum", "q", lambda a: (a >= 0) & (a <= 1)))
 
 
 def _broadcast_inputs(*values: ArrayLike) -> tuple[dict[str, np.ndarray], tuple[int, ...]]:
@@ -312,6 +345,10 @@ def _broadcast_inputs(*values: ArrayLike) -> tuple[dict[str, np.ndarray], tuple[
         ok = rule(arr) & ~np.isnan(arr)
         if not np.all(ok):
             raise ParameterError(f"{name} = {arr[~ok][0]:g} is out of range in simulate_batch")
+    low = ~(columns["fs"] >= columns["fc"])
+    if np.any(low):
+        raise ParameterError(f"static_friction = {columns['fs'][low][0]:g} is below coulomb_friction = "
+                             f"{columns['fc'][low][0]:g} in simulate_batch: allowed static_friction >= coulomb_friction")
     return columns, arrays[0].shape
 
 
@@ -357,16 +394,34 @@ class _Results:
 
 
 class _ActiveCells:
-    """The cells still integrated: their state and parameter columns, compacted as cells finish."""
+    """The cells still integrated: their state and parameter columns, compacted as cells finish.
+
+    With an input delay, ``hist`` holds each cell's last commands in a ring (column ``j % width`` is
+    sample j's; every active cell is at the same sample j), 0 before the first one.
+    """
 
     def __init__(self, columns: dict[str, np.ndarray], n_total: np.ndarray) -> None:
         x, v, xd = columns["x"], columns["v"], columns["xd"]
         first = np.where(v == 0.0, np.abs(x - xd), np.nan)  # the first half-cycle amplitude, if known
         self.index = np.arange(x.size)
         self.x, self.v = x.copy(), v.copy()
-        self.col = {key: columns[key].copy() for key in ("m", "b", "fc", "tau", "kp", "xd", "umax")}
+        self.col = {key: columns[key].copy() for key in ("m", "b", "fc", "tau", "kp", "xd", "umax", "fs", "kd", "q")}
         self.col.update(n=n_total, first=first, amp=first.copy(), tz=np.zeros(x.size),
                         rev=np.zeros(x.size, dtype=np.int64))
+        self.stiction = bool(np.any(columns["fs"] != columns["fc"]))
+        self.pd = bool(np.any(columns["kd"] != 0.0))
+        self.quantized = bool(np.any(columns["q"] != 0.0))
+        self.delayed = bool(np.any(columns["delay"] > 0.0))
+        if self.pd:
+            self.col.update(prev=np.zeros(x.size), moved=np.zeros(x.size, bool))
+        self.hist = np.zeros((x.size, 0))
+        if self.delayed:
+            tau, delay = columns["tau"], columns["delay"]
+            whole = np.floor(delay / tau + 1e-9)
+            offset = delay - whole * tau
+            offset = np.where(offset <= 1e-9 * tau, 0.0, offset)
+            self.col.update(nd=whole.astype(np.int64), offset=offset)
+            self.hist = np.zeros((x.size, int(whole.max()) + 2))
         self.viscous = self._viscous()
 
     @property
@@ -381,12 +436,35 @@ class _ActiveCells:
     def keep(self, keep: np.ndarray) -> None:
         self.index, self.x, self.v = self.index[keep], self.x[keep], self.v[keep]
         self.col = {k: val[keep] for k, val in self.col.items()}
+        if self.delayed:
+            self.hist = self.hist[keep]
         self.viscous = self._viscous() if self.size else True
+
+    def torques(self, j: int) -> tuple[np.ndarray, np.ndarray]:
+        """The delayed torques of interval j: ``c_{j-n-1}`` before ``t_j + offset``, ``c_{j-n}`` after."""
+        width = self.hist.shape[1]
+        rows = np.arange(self.size)
+        nd = self.col["nd"]
+        before = np.where(j - nd - 1 >= 0, self.hist[rows, (j - nd - 1) % width], 0.0)
+        after = np.where(j - nd >= 0, self.hist[rows, (j - nd) % width], 0.0)
+        return before, after
+
+    def settled(self, j: int) -> np.ndarray:
+        """Every command still to act within +-fS (per cell)."""
+        width = self.hist.shape[1]
+        age = (j - np.arange(width)) % width  # how many samples ago each column was written
+        acting = age[None, :] <= (self.col["nd"] + (self.col["offset"] > 0.0))[:, None]
+        return np.all((np.abs(self.hist) <= self.col["fs"][:, None]) | ~acting, axis=1)
 
 
 def _finish_at_sample(cells: _ActiveCells, out: _Results, u: np.ndarray, j: int) -> np.ndarray:
-    """Cells at rest for ever (stuck with |u| <= fC) or at their last sample leave; returns their u removed."""
-    rest = (cells.v == 0.0) & (np.abs(u) <= cells.col["fc"])
+    """Cells at rest for ever (stuck with every torque to come within +-fS) or at their last sample leave;
+    returns their u removed."""
+    rest = (cells.v == 0.0) & (np.abs(u) <= cells.col["fs"])
+    if cells.pd:
+        rest &= ~cells.col["moved"]
+    if cells.delayed:
+        rest &= cells.settled(j)
     finished = rest | (j >= cells.col["n"] - 1)
     if not finished.any():
         return u
@@ -405,32 +483,43 @@ def _step(cells: _ActiveCells, out: _Results, u: np.ndarray, j: int, growth_fact
           stop_growing: bool) -> None:
     """One sampling interval of every active cell; zero-velocity events update amplitudes and growth."""
     col = cells.col
-    cells.x, cells.v, event, t_ev, x_ev = propagate_batch(cells.x, cells.v, u, col["tau"], col["m"], col["b"],
-                                                          col["fc"], cells.viscous)
+    fs = col["fs"] if cells.stiction else None
+    if not cells.delayed:
+        cells.x, cells.v, event, t_ev, x_ev = propagate_batch(cells.x, cells.v, u, col["tau"], col["m"], col["b"],
+                                                              col["fc"], cells.viscous, fs)
+        segments = [(event, t_ev, x_ev)]
+    else:
+        before, after = cells.torques(j)
+        offset = col["offset"]
+        x1, v1, ev1, t1, xe1 = propagate_batch(cells.x, cells.v, before, offset, col["m"], col["b"], col["fc"],
+                                               cells.viscous, fs)
+        cells.x, cells.v, ev2, t2, xe2 = propagate_batch(x1, v1, after, col["tau"] - offset, col["m"], col["b"],
+                                                         col["fc"], cells.viscous, fs)
+        segments = [(ev1, t1, xe1), (ev2, t2 + offset, xe2)]
     diverged = ~((np.abs(cells.x) <= DIVERGED) & (np.abs(cells.v) <= DIVERGED))  # NaN included
     if diverged.any():  # as the scalar simulator: growing, integration stops before the values overflow
         out.outcome[cells.index[diverged]] = GROWING
         out.store(cells, diverged, j + 1)  # as the scalar simulator counts them: the diverged state is not one
         keep = ~diverged
         cells.keep(keep)
-        event, t_ev, x_ev = event[keep], t_ev[keep], x_ev[keep]
+        segments = [(e[keep], t[keep], xe[keep]) for e, t, xe in segments]
         col = cells.col
-    hit = np.flatnonzero(event)
-    if not hit.size:
-        return
-    amp = np.abs(x_ev[hit] - col["xd"][hit])
-    col["tz"][hit] = j * col["tau"][hit] + t_ev[hit]
-    col["rev"][hit] += event[hit] == 1
-    ref = col["first"][hit]
-    unset = np.isnan(ref)
-    col["first"][hit[unset]] = amp[unset]
-    col["amp"][hit] = np.fmax(col["amp"][hit], amp)
-    grows = ~unset & (amp > growth_factor * ref)
+    grows = np.zeros(cells.size, dtype=bool)
+    for event, t_ev, x_ev in segments:
+        hit = np.flatnonzero(event)
+        if not hit.size:
+            continue
+        amp = np.abs(x_ev[hit] - col["xd"][hit])
+        col["tz"][hit] = j * col["tau"][hit] + t_ev[hit]
+        col["rev"][hit] += event[hit] == 1
+        ref = col["first"][hit]
+        unset = np.isnan(ref)
+        col["first"][hit[unset]] = amp[unset]
+        col["amp"][hit] = np.fmax(col["amp"][hit], amp)
+        grows[hit[~unset & (amp > growth_factor * ref)]] = True
     if not grows.any():
         return
-    out.outcome[cells.index[hit[grows]]] = GROWING
+    out.outcome[cells.index[grows]] = GROWING
     if stop_growing:
-        done = np.zeros(cells.size, dtype=bool)
-        done[hit[grows]] = True
-        out.store(cells, done, j + 2)
-        cells.keep(~done)
+        out.store(cells, grows, j + 2)
+        cells.keep(~grows)

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 from sdfric_ros.core.errors import ParameterError
 
 __all__ = ["check_real", "check_double", "describe_range", "shown", "Limit", "LIMITS", "DiskParameters",
-           "ControlParameters", "InitialState", "Dimensionless", "dimensionless"]
+           "ControlParameters", "delay_split", "InitialState", "Dimensionless", "dimensionless"]
 
 
 def shown(value: object, limit: int = 60) -> str:
@@ -159,6 +159,11 @@ LIMITS: dict[str, Limit] = {
     "kp": Limit(0.0, 1e6),
     "setpoint": Limit(-1e6, 1e6),
     "max_effort": Limit(0.0, math.inf, low_open=True, allow_inf=True),
+    "static_friction": Limit(0.0, 1e3),
+    "kd": Limit(0.0, 1e3),
+    "input_delay": Limit(0.0, 10.0),
+    "position_quantum": Limit(0.0, 1.0),
+    "position_noise": Limit(0.0, 1.0),
     "velocity_amplitude": Limit(1e-9, 1e9),
     "duration": Limit(0.0, 1e6, low_open=True),
     "theta": Limit(1e-9, 1e4),
@@ -168,17 +173,39 @@ LIMITS: dict[str, Limit] = {
 
 @dataclass(frozen=True)
 class DiskParameters:
-    """The rotating disk: inertia m [kg m^2], viscous damping b [N m s], Coulomb friction fC [N m]."""
+    """The rotating disk: inertia m [kg m^2], viscous damping b [N m s], Coulomb friction fC [N m].
+
+    ``static_friction`` fS [N m] >= fC is the breakaway torque: at zero velocity the disk sticks while
+    ``|u| <= fS`` and slips with fC once ``|u| > fS``.  None (the default) is fS = fC, the paper's disk.
+
+    >>> DiskParameters(7.58e-5, 1e-4, 1.05e-2).static_friction
+    0.0105
+    >>> DiskParameters(7.58e-5, 1e-4, 1.05e-2, 0.01)  # doctest: +IGNORE_EXCEPTION_DETAIL
+    Traceback (most recent call last):
+    ParameterError: static_friction = 0.01 is below coulomb_friction = 0.0105: allowed static_friction >= ...
+    """
 
     inertia: float
     viscous_damping: float
     coulomb_friction: float
+    static_friction: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "inertia", check_real("inertia", self.inertia, low=0.0, low_open=True))
         object.__setattr__(self, "viscous_damping", check_real("viscous_damping", self.viscous_damping, low=0.0))
         object.__setattr__(self, "coulomb_friction",
                            check_real("coulomb_friction", self.coulomb_friction, low=0.0))
+        fc = self.coulomb_friction
+        fs = fc if self.static_friction is None else check_real("static_friction", self.static_friction, low=0.0)
+        if fs < fc:
+            raise ParameterError(f"static_friction = {fs:g} is below coulomb_friction = {fc:g}: allowed "
+                                 f"static_friction >= coulomb_friction (fS >= fC; equal: the paper's disk)")
+        object.__setattr__(self, "static_friction", fs)
+
+    @property
+    def has_stiction(self) -> bool:
+        """fS > fC: the breakaway torque exceeds the sliding friction."""
+        return self.static_friction > self.coulomb_friction
 
     @property
     def beta(self) -> float:
@@ -186,19 +213,28 @@ class DiskParameters:
         return self.viscous_damping / self.inertia
 
     def with_damping(self, viscous_damping: float, coulomb_friction: float | None = None) -> "DiskParameters":
-        """A copy with other damping (the effective-viscous-damping model uses this)."""
+        """A copy with other damping (the effective-viscous-damping model uses this); fS = fC then."""
         return DiskParameters(self.inertia, viscous_damping,
                               self.coulomb_friction if coulomb_friction is None else coulomb_friction)
 
 
 @dataclass(frozen=True)
 class ControlParameters:
-    """The sampled P controller: period tau [s], gain kp [N m/rad], setpoint [rad], clamp [N m]."""
+    """The sampled controller: period tau [s], gains kp [N m/rad] and kd [N m s/rad], setpoint [rad], clamp [N m],
+    the input delay d [s] and the quantum q [rad] of the position the controller sees.
+
+    The command computed from the sample at t_j is ``u_j = clamp(-kp (x^_j - x_d) - kd (x^_j - x^_{j-1}) / tau)``
+    with ``x^_j = q floor(x(t_j)/q + 1/2)`` (``x^ = x`` for q = 0, ``x^_{-1} = x^_0``); it acts from
+    ``t_j + d`` until the next command acts.  The defaults (kd = d = q = 0) are the paper's P loop.
+    """
 
     sample_period: float
     kp: float
     setpoint: float = 0.0
     max_effort: float = math.inf
+    kd: float = 0.0
+    input_delay: float = 0.0
+    position_quantum: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "sample_period",
@@ -207,15 +243,52 @@ class ControlParameters:
         object.__setattr__(self, "setpoint", check_real("setpoint", self.setpoint))
         object.__setattr__(self, "max_effort",
                            check_real("max_effort", self.max_effort, low=0.0, low_open=True, allow_inf=True))
+        for name in ("kd", "input_delay", "position_quantum"):
+            object.__setattr__(self, name, LIMITS[name].check(getattr(self, name), name))
 
-    def command(self, position: float) -> float:
-        """The ZOH torque for a sampled position: ``clamp(-kp (x - x_d), +-max_effort)``."""
+    @property
+    def is_paper_loop(self) -> bool:
+        """No delay, no derivative term, exact positions: the paper's loop (and its closed-form theory)."""
+        return self.kd == 0.0 and self.input_delay == 0.0 and self.position_quantum == 0.0
+
+    def measure(self, position: float) -> float:
+        """The position the controller sees: ``q floor(x/q + 1/2)`` (the angle itself for q = 0)."""
+        q = self.position_quantum
+        return position if q == 0.0 else q * math.floor(position / q + 0.5)
+
+    def command(self, position: float, previous: float | None = None) -> float:
+        """The ZOH torque for a seen position ``x^_j`` (and ``x^_{j-1}`` for kd > 0; None: the same sample).
+
+        ``clamp(-kp (x^_j - x_d) - kd (x^_j - x^_{j-1}) / tau, +-max_effort)``; with kd = 0 exactly the P law.
+        """
         u = -self.kp * (position - self.setpoint)
+        if self.kd != 0.0 and previous is not None:
+            u -= self.kd * (position - previous) / self.sample_period
         if u > self.max_effort:
             return self.max_effort
         if u < -self.max_effort:
             return -self.max_effort
         return u
+
+    def delay_split(self) -> tuple[int, float]:
+        """The delay as ``(n, offset)``: d = n tau + offset with 0 <= offset < tau (within 1e-9 tau)."""
+        return delay_split(self.input_delay, self.sample_period)
+
+
+def delay_split(input_delay: float, sample_period: float) -> tuple[int, float]:
+    """``d = n tau + offset``, n whole samples and 0 <= offset < tau (an offset within 1e-9 tau of 0 or tau is 0).
+
+    >>> delay_split(5e-4, 1e-3), delay_split(1e-3, 1e-3), delay_split(2.5e-3, 1e-3)[0]
+    ((0, 0.0005), (1, 0.0), 2)
+    """
+    if input_delay <= 0.0:
+        return 0, 0.0
+    ratio = input_delay / sample_period
+    n = math.floor(ratio + 1e-9)
+    offset = input_delay - n * sample_period
+    if offset <= 1e-9 * sample_period:
+        offset = 0.0
+    return int(n), offset
 
 
 @dataclass(frozen=True)

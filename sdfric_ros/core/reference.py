@@ -5,6 +5,10 @@ it (tests) and to time it (``sdfric bench sim``).  Each sampling interval is
 integrated with the held torque; a direction-aware terminal event stops the
 slip phase where the velocity crosses zero, then the same stick/restart rule as
 in the paper's model is applied and integration resumes.
+
+The extensions are written here independently of :mod:`sdfric_ros.core.simulator`: the
+delayed torque is looked up as "the last command whose ``t_k + d`` has passed" (not a ring of
+pending commands), the interval is cut at that switching instant, the stick test uses fS.
 """
 
 from __future__ import annotations
@@ -36,11 +40,11 @@ def ode_interval(x: float, v: float, u: float, dt: float, disk: DiskParameters, 
         x and v at the end of the interval; at a velocity zero the same stick/restart rule as the
         exact simulator is applied and integration resumes.
     """
-    m, b, fc = disk.inertia, disk.viscous_damping, disk.coulomb_friction
+    m, b, fc, fs = disk.inertia, disk.viscous_damping, disk.coulomb_friction, disk.static_friction
     t = 0.0
     while t < dt:
         if v == 0.0:
-            if abs(u) <= fc:
+            if abs(u) <= fs:
                 return x, 0.0  # stuck until the next sample
             s = 1.0 if u > 0 else -1.0
         else:
@@ -70,6 +74,7 @@ def simulate_ode(disk: DiskParameters, control: ControlParameters, initial: Init
     Parameters
     ----------
     disk, control, initial : DiskParameters, ControlParameters, InitialState
+        Every extension included: fS, kd, the input delay, the position quantum.
     duration : float
         Simulated time [s].
     **solver
@@ -78,20 +83,41 @@ def simulate_ode(disk: DiskParameters, control: ControlParameters, initial: Init
     Returns
     -------
     (ndarray, ndarray, ndarray)
-        t, x, v.  Like the exact simulator it stops integrating once the disk sticks with
-        ``|u| <= fC`` at a sampling instant.
+        t, x, v.  Like the exact simulator it stops integrating once the disk sticks at a sampling
+        instant with every torque still to act within ``+-fS`` (and no derivative term).
     """
     tau = control.sample_period
+    delay = control.input_delay
     n = check_samples(duration, tau)
     ts = np.arange(n) * tau
     xs, vs = np.empty(n), np.empty(n)
+    commands: list[float] = []
     x, v = initial.position, initial.velocity
+    seen_prev = None
+
+    def torque_at(t: float) -> float:
+        """The command acting at time t: the last one computed at k tau with k tau + d <= t (0 before)."""
+        k = int(np.floor((t - delay) / tau + 1e-9))
+        return commands[k] if 0 <= k < len(commands) else 0.0
+
     for j in range(n):
-        u = control.command(x)
+        seen = control.measure(x)
+        u = control.command(seen, seen_prev)
+        commands.append(u)
         xs[j], vs[j] = x, v
-        if v == 0.0 and abs(u) <= disk.coulomb_friction:
+        t_j = j * tau
+        acting = int(np.floor((t_j - delay) / tau + 1e-9))  # the command acting at t_j (< 0: none yet)
+        still = all(abs(c) <= disk.static_friction for c in commands[max(acting, 0):])
+        if v == 0.0 and abs(u) <= disk.static_friction and still and (control.kd == 0.0 or seen_prev in (None, seen)):
             xs[j:], vs[j:] = x, 0.0
             break
+        seen_prev = seen
         if j < n - 1:
-            x, v = ode_interval(x, v, u, tau, disk, **solver)
+            # the switching instant inside [t_j, t_{j+1}): where the next command starts to act
+            cut = (delay - np.floor(delay / tau + 1e-9) * tau) if delay > 0 else 0.0
+            if cut <= 1e-9 * tau:  # no switch inside: one torque over the interval
+                x, v = ode_interval(x, v, torque_at(t_j + 0.5 * tau), tau, disk, **solver)
+            else:
+                x, v = ode_interval(x, v, torque_at(t_j + 0.5 * cut), cut, disk, **solver)
+                x, v = ode_interval(x, v, torque_at(t_j + cut + 0.5 * (tau - cut)), tau - cut, disk, **solver)
     return ts, xs, vs

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 from functools import lru_cache
+from collections import deque
 from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Sequence
@@ -39,9 +40,10 @@ import numpy as np
 from sdfric_ros.core.contracts import Outcome
 from sdfric_ros.core.exponential import phi1, phi2
 from sdfric_ros.core.errors import ParameterError
-from sdfric_ros.core.parameters import ControlParameters, DiskParameters, InitialState, check_real
+from sdfric_ros.core.parameters import LIMITS, ControlParameters, DiskParameters, InitialState, check_real
 
-__all__ = ["EventKind", "REVERSAL", "STICK", "SLIP", "Event", "propagate", "SimulationResult", "simulate",
+__all__ = ["EventKind", "REVERSAL", "STICK", "SLIP", "Event", "propagate", "advance_interval", "CommandPipeline",
+           "Encoder", "SimulationResult", "simulate",
            "classify_outcome", "n_samples_for", "check_samples", "DIVERGED", "MAX_SAMPLES"]
 
 
@@ -92,7 +94,7 @@ def _time_to_zero_velocity(v: float, force: float, m: float, b: float) -> float:
     return -v * m / force
 
 
-def propagate(x: float, v: float, u: float, dt: float, m: float, b: float, fc: float
+def propagate(x: float, v: float, u: float, dt: float, m: float, b: float, fc: float, fs: float | None = None
               ) -> tuple[float, float, EventKind | None, float, EventKind | None, float]:
     """Advance the disk exactly by ``dt`` with the torque ``u`` held.
 
@@ -106,6 +108,8 @@ def propagate(x: float, v: float, u: float, dt: float, m: float, b: float, fc: f
         The interval [s].
     m, b, fc : float
         Inertia [kg m^2], viscous damping [N m s] (>= 0), Coulomb friction [N m].
+    fs : float, optional
+        Static friction [N m] >= fc (None: fc): at zero velocity the disk sticks while ``|u| <= fs``.
 
     Returns
     -------
@@ -120,10 +124,14 @@ def propagate(x: float, v: float, u: float, dt: float, m: float, b: float, fc: f
     >>> x, v, start, t_ev, kind, x_ev = propagate(0.4, 0.0, -0.2, 2e-3, 7.58e-5, 1e-4, 1.05e-2)
     >>> start, kind, round(x, 6), v < 0
     (<EventKind.SLIP: 'slip'>, None, 0.395004, True)
+    >>> propagate(0.4, 0.0, -0.2, 2e-3, 7.58e-5, 1e-4, 1.05e-2, fs=0.25)[:3]  # stiction holds it
+    (0.4, 0.0, None)
     """
+    if fs is None:
+        fs = fc
     start_kind = None
     if v == 0.0:
-        if abs(u) <= fc:
+        if abs(u) <= fs:
             return x, 0.0, None, math.inf, None, math.nan
         start_kind = SLIP
         s = 1.0 if u > 0.0 else -1.0
@@ -135,16 +143,113 @@ def propagate(x: float, v: float, u: float, dt: float, m: float, b: float, fc: f
         x, v = _slip(x, v, force, dt, m, b)
         return x, v, start_kind, math.inf, None, math.nan
     x_zero, _ = _slip(x, v, force, t_zero, m, b)
-    if abs(u) <= fc:
+    if abs(u) <= fs:
         return x_zero, 0.0, start_kind, t_zero, STICK, x_zero
     s = 1.0 if u > 0.0 else -1.0  # necessarily opposite to the old direction
     x, v = _slip(x_zero, 0.0, u - fc * s, dt - t_zero, m, b)
     return x, v, start_kind, t_zero, REVERSAL, x_zero
 
 
+def advance_interval(x: float, v: float, u_before: float, u_after: float, offset: float, dt: float,
+                     disk: DiskParameters) -> tuple[float, float, list[tuple[float, EventKind, float]]]:
+    """One sampling interval of length ``dt``: ``u_before`` over ``[0, offset)``, ``u_after`` over ``[offset, dt)``.
+
+    The delayed loop's interval (the command switches ``offset`` after the sample); ``offset == 0``
+    is one :func:`propagate` with ``u_after`` -- the paper's loop, operation for operation.
+
+    Returns
+    -------
+    (x, v, events)
+        The state after ``dt`` and the events ``(time after the start, kind, angle)`` inside it.
+    """
+    m, b, fc, fs = disk.inertia, disk.viscous_damping, disk.coulomb_friction, disk.static_friction
+    events: list[tuple[float, EventKind, float]] = []
+    t0 = 0.0
+    if offset > 0.0:
+        x0 = x
+        x, v, start, t_ev, kind, x_ev = propagate(x, v, u_before, offset, m, b, fc, fs)
+        if start is not None:
+            events.append((0.0, start, x0))
+        if kind is not None:
+            events.append((t_ev, kind, x_ev))
+        t0, dt = offset, dt - offset
+    x0 = x
+    x, v, start, t_ev, kind, x_ev = propagate(x, v, u_after, dt, m, b, fc, fs)
+    if start is not None:
+        events.append((t0, start, x0))
+    if kind is not None:
+        events.append((t0 + t_ev, kind, x_ev))
+    return x, v, events
+
+
+class CommandPipeline:
+    """The commands on their way to the disk: the one computed at t_j acts from ``t_j + d`` (d = n tau + offset).
+
+    :meth:`push` takes the command of sample j and returns the torques of the interval ``[t_j, t_{j+1})``:
+    ``c_{j-n-1}`` before ``t_j + offset`` and ``c_{j-n}`` after (0 before the first command acts).
+
+    >>> line = CommandPipeline(1, 0.0)  # one whole sample of delay
+    >>> line.push(1.0), line.push(2.0), line.pending()
+    ((0.0, 0.0), (0.0, 1.0), [1.0, 2.0])
+    """
+
+    def __init__(self, n: int, offset: float) -> None:
+        self.n, self.offset = int(n), float(offset)
+        self.history: deque[float] = deque([0.0] * (self.n + 1), maxlen=self.n + 2)
+
+    def push(self, command: float) -> tuple[float, float]:
+        h = self.history
+        h.append(command)  # now h[-1] = c_j, h[0] = c_{j-n-1}
+        return h[0], h[1]
+
+    def pending(self) -> list[float]:
+        """The commands that still act at or after the current sample (the held one included)."""
+        h = list(self.history)
+        return h[1:] if self.offset == 0.0 else h
+
+    def clear(self) -> None:
+        """No command on its way any more (a reset)."""
+        self.history = deque([0.0] * (self.n + 1), maxlen=self.n + 2)
+
+    def settled(self, limit: float) -> bool:
+        """Every command still acting has ``|c| <= limit``."""
+        return all(abs(c) <= limit for c in self.pending())
+
+
+class Encoder:
+    """The position the controller sees: ``q floor((x + noise)/q + 1/2)`` with Gaussian noise of std ``noise``.
+
+    ``quantum`` 0 and ``noise`` 0 is the exact angle.  The noise is drawn from
+    ``numpy.random.default_rng(seed)``, one standard normal per reading, so the plant node and
+    :func:`simulate` see the same sequence.
+
+    >>> Encoder(1e-3).read(0.0123456), Encoder().read(0.0123456)
+    (0.012, 0.0123456)
+    """
+
+    def __init__(self, quantum: float = 0.0, noise: float = 0.0, seed: int = 0) -> None:
+        self.quantum, self.noise, self.seed = float(quantum), float(noise), int(seed)
+        self.rng = np.random.default_rng(self.seed) if self.noise > 0.0 else None
+
+    @property
+    def exact(self) -> bool:
+        return self.quantum == 0.0 and self.noise == 0.0
+
+    def read(self, x: float) -> float:
+        if self.rng is not None:
+            x = x + self.noise * float(self.rng.standard_normal())
+        q = self.quantum
+        return x if q == 0.0 else q * math.floor(x / q + 0.5)
+
+
 @dataclass
 class SimulationResult:
-    """Sampled trajectory of one run: ``t, x, v`` at every sampling instant and ``u`` held after it."""
+    """Sampled trajectory of one run: ``t, x, v`` at every sampling instant and ``u`` the command computed there.
+
+    Without input delay ``u[j]`` is the torque held over ``[t_j, t_{j+1})``; with delay it acts from
+    ``t_j + d`` (:meth:`torque_schedule`).  ``measured`` is what the controller saw (quantized, noisy) --
+    None where it saw the exact angle.
+    """
 
     disk: DiskParameters
     control: ControlParameters
@@ -153,8 +258,21 @@ class SimulationResult:
     v: np.ndarray
     u: np.ndarray
     events: list[Event] = field(default_factory=list)
-    at_rest: bool = False  # stuck with |u| <= fC at the end: it stays there for ever
+    at_rest: bool = False  # stuck with |u| <= fS at the end: it stays there for ever
     diverged: bool = False  # |x| or |v| passed DIVERGED: integration stopped there (the arrays end there)
+    measured: np.ndarray | None = None
+
+    @property
+    def x_measured(self) -> np.ndarray:
+        """The positions the controller saw (the exact ones without quantization or noise)."""
+        return self.x if self.measured is None else self.measured
+
+    def torque_schedule(self, j: int) -> tuple[float, float, float]:
+        """``(u_before, u_after, offset)``: the torques over ``[t_j, t_j + offset)`` and ``[t_j + offset, t_{j+1})``."""
+        n, offset = self.control.delay_split()
+        before = float(self.u[j - n - 1]) if j - n - 1 >= 0 else 0.0
+        after = float(self.u[j - n]) if j - n >= 0 else 0.0
+        return before, after, offset
 
     @property
     def n_samples(self) -> int:
@@ -190,17 +308,19 @@ class SimulationResult:
         """Exact positions and velocities at arbitrary ``times`` inside the run."""
         times = np.asarray(times, dtype=float)
         tau = self.control.sample_period
-        m, b, fc = self.disk.inertia, self.disk.viscous_damping, self.disk.coulomb_friction
         index = np.clip(np.floor(times / tau + 1e-9).astype(np.int64), 0, self.n_samples - 1)
         xs = np.empty_like(times)
         vs = np.empty_like(times)
         for k, (tq, j) in enumerate(zip(times.tolist(), index.tolist())):
-            offset = tq - float(self.t[j])
-            if offset <= 0.0:
+            dt = tq - float(self.t[j])
+            if dt <= 0.0:
                 xs[k], vs[k] = self.x[j], self.v[j]
-            else:
-                xs[k], vs[k] = propagate(float(self.x[j]), float(self.v[j]), float(self.u[j]),
-                                         offset, m, b, fc)[:2]
+                continue
+            before, after, offset = self.torque_schedule(j)
+            if offset >= dt:  # the switch comes after tq: only the earlier torque acts
+                after, offset = before, 0.0
+            xs[k], vs[k], _ = advance_interval(float(self.x[j]), float(self.v[j]), before, after, offset, dt,
+                                               self.disk)
         return xs, vs
 
 
@@ -214,18 +334,25 @@ def _filled(n: int, values: list[float]) -> np.ndarray:
 
 
 def simulate(disk: DiskParameters, control: ControlParameters, initial: InitialState,
-             duration: float, *, stop_at_rest: bool = True) -> SimulationResult:
+             duration: float, *, stop_at_rest: bool = True, position_noise: float = 0.0,
+             noise_seed: int = 0) -> SimulationResult:
     """Exact simulation of Eq. 1 from ``initial`` over ``duration`` seconds.
 
     Parameters
     ----------
     disk, control : DiskParameters, ControlParameters
+        With every extension: static friction (``disk.static_friction``), PD (``control.kd``), input delay
+        (``control.input_delay``) and the encoder quantum (``control.position_quantum``).
     initial : InitialState
     duration : float
         Simulated time [s] >= 0; every sampling instant ``j tau <= duration`` is returned.
     stop_at_rest : bool
-        Once the disk sticks with ``|u| <= fC`` at a sampling instant nothing changes any more;
-        with True the remaining samples are filled without integrating.
+        Once the disk sticks at a sampling instant with every command still to act within ``+-fS`` (and
+        the derivative term zero) nothing changes any more; with True the remaining samples are filled
+        without integrating.
+    position_noise, noise_seed : float, int
+        Gaussian noise [rad] on the position the controller sees (before quantization), drawn as
+        :class:`Encoder` does -- the plant node's ``position_noise``/``noise_seed``.
 
     Returns
     -------
@@ -238,47 +365,76 @@ def simulate(disk: DiskParameters, control: ControlParameters, initial: InitialS
 
     Notes
     -----
-    The lockstep plant node steps the same :func:`propagate`, so the ROS loop reproduces this
-    sample for sample.
+    The lockstep plant node steps the same :func:`advance_interval` with the same
+    :class:`CommandPipeline`, so the ROS loop reproduces this sample for sample.  With the defaults
+    (fS = fC, kd = d = q = 0, no noise) every interval is one :func:`propagate` with the P law's torque:
+    the paper's loop, bit for bit.
     """
     duration = check_real("duration", duration, low=0.0)
+    position_noise = LIMITS["position_noise"].check(position_noise, "position_noise")
     tau = control.sample_period
     n = check_samples(duration, tau)
-    m, b, fc = disk.inertia, disk.viscous_damping, disk.coulomb_friction
+    m, b, fc, fs = disk.inertia, disk.viscous_damping, disk.coulomb_friction, disk.static_friction
+    encoder = Encoder(control.position_quantum, position_noise, noise_seed)
+    exact = encoder.exact
+    n_delay, offset = control.delay_split()
+    delayed = control.input_delay > 0.0
+    pipeline = CommandPipeline(n_delay, offset)
+    pd = control.kd != 0.0
     law = control.command
     xs: list[float] = []
     vs: list[float] = []
     us: list[float] = []
+    seen: list[float] = []
     events: list[Event] = []
     x, v = initial.position, initial.velocity
+    previous: float | None = None
     at_rest = False
     append_x, append_v, append_u = xs.append, vs.append, us.append
     for j in range(n):
-        u = law(x)
+        xm = x if exact else encoder.read(x)
+        u = law(xm, previous) if pd else law(xm)
         append_x(x)
         append_v(v)
         append_u(u)
-        if v == 0.0 and abs(u) <= fc and stop_at_rest:
-            at_rest = True  # stuck with |u| <= fC: nothing changes any more
+        if not exact:
+            seen.append(xm)
+        if delayed:
+            u_before, u_after = pipeline.push(u)
+        else:
+            u_before = u_after = u
+        if v == 0.0 and abs(u) <= fs and stop_at_rest and position_noise == 0.0 \
+                and (not pd or previous is None or xm == previous) and (not delayed or pipeline.settled(fs)):
+            at_rest = True  # stuck and every torque still to come within +-fS: nothing changes any more
             break
+        previous = xm
         if j == n - 1:
             break
         x0 = x
-        x, v, start, offset, kind, x_event = propagate(x, v, u, tau, m, b, fc)
-        if start is not None:
-            events.append(Event(j * tau, start, x0))
-        if kind is not None:
-            events.append(Event(j * tau + offset, kind, x_event))
+        t_j = j * tau
+        if offset == 0.0:
+            x, v, start, t_ev, kind, x_event = propagate(x, v, u_after, tau, m, b, fc, fs)
+            if start is not None:
+                events.append(Event(t_j, start, x0))
+            if kind is not None:
+                events.append(Event(t_j + t_ev, kind, x_event))
+        else:
+            x, v, inside = advance_interval(x, v, u_before, u_after, offset, tau, disk)
+            events.extend(Event(t_j + t_ev, kind, x_event) for t_ev, kind, x_event in inside)
         if not abs(x) <= DIVERGED or not abs(v) <= DIVERGED:  # also NaN: the run has left the physics
             n = j + 1
             t = np.arange(n, dtype=float) * tau
             return SimulationResult(disk, control, t, np.asarray(xs), np.asarray(vs), np.asarray(us), events,
-                                    False, diverged=True)
+                                    False, diverged=True, measured=None if exact else np.asarray(seen))
     if not at_rest:
-        at_rest = bool(vs[-1] == 0.0 and abs(us[-1]) <= fc)
+        last = xs if exact else seen
+        at_rest = bool(vs[-1] == 0.0 and abs(us[-1]) <= fs and position_noise == 0.0
+                       and (not pd or len(last) < 2 or last[-1] == last[-2])
+                       and (not delayed or pipeline.settled(fs)))
     t = np.arange(n, dtype=float) * tau
     xs, vs, us = (_filled(n, values) for values in (xs, vs, us))
-    return SimulationResult(disk, control, t, xs, vs, us, events, at_rest)
+    measured = None if exact else _filled(n, seen)
+    return SimulationResult(disk, control, t, xs, vs, us, events, at_rest, measured=measured)
 
 
 #: A run whose angle or velocity passes this magnitude has diverged: the simulators stop it (outcome growing)

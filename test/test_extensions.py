@@ -1,0 +1,176 @@
+"""The four extensions of the paper's loop (input delay, PD, static friction, encoder quantum) in the exact
+simulators: against solve_ivp with events, scalar against batch, and the paper's loop bit for bit."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sdfric_ros.core.batch import REST, simulate_batch
+from sdfric_ros.core.config import load_config
+from sdfric_ros.core.errors import ParameterError
+from sdfric_ros.core.parameters import ControlParameters, DiskParameters, InitialState, delay_split
+from sdfric_ros.core.reference import simulate_ode
+from sdfric_ros.core.simulator import CommandPipeline, Encoder, STICK, simulate
+
+GOLDEN = json.loads((Path(__file__).parent / "data" / "paper_loop_golden.json").read_text())
+
+
+def _random_case(rng: np.random.Generator, extensions: tuple[str, ...]) -> tuple[DiskParameters, ControlParameters]:
+    """A random disk and a gain well inside the frictionless limit of its delayed/PD loop."""
+    m = 10 ** rng.uniform(-5, -3.5)
+    b = 10 ** rng.uniform(-5, -3)
+    fc = 10 ** rng.uniform(-3, -1.5)
+    fs = fc * rng.uniform(1.1, 2.0) if "fs" in extensions else None
+    tau = 10 ** rng.uniform(-3.5, -2.5)
+    kd = b * rng.uniform(0.2, 2.0) if "kd" in extensions else 0.0
+    delay = tau * rng.choice([0.3, 0.5, 1.0, 1.7]) if "delay" in extensions else 0.0
+    quantum = 2 * math.pi / 2 ** int(rng.integers(10, 16)) if "q" in extensions else 0.0
+    kp_limit = 2 * (b + kd) / ((1 + 2 * delay / tau) * tau)
+    kp = kp_limit * rng.uniform(0.3, 3.0)  # both sides of the frictionless limit: friction decides
+    kp = max(kp, 3 * fc / 0.4)  # a band well inside x0 = 0.4 rad: the disk moves
+    return DiskParameters(m, b, fc, fs), ControlParameters(tau, kp, kd=kd, input_delay=delay,
+                                                           position_quantum=quantum)
+
+
+CASES = [("delay",), ("kd",), ("fs",), ("q",), ("delay", "kd", "fs", "q")]
+
+
+@pytest.mark.parametrize("extensions", CASES, ids=["+".join(c) for c in CASES])
+@pytest.mark.parametrize("seed", range(3))
+def test_exact_simulator_matches_solve_ivp(extensions, seed):
+    disk, control = _random_case(np.random.default_rng([seed, sum(map(ord, "".join(extensions)))]),
+                                 extensions)
+    # at least two natural half-periods pi sqrt(m/kp): it reverses or sticks
+    duration = min(3000 * control.sample_period, max(300 * control.sample_period,
+                                                      3 * math.pi * math.sqrt(disk.inertia / control.kp)))
+    run = simulate(disk, control, InitialState(0.4, 0.0), duration)
+    _, x_ode, v_ode = simulate_ode(disk, control, InitialState(0.4, 0.0), duration)
+    scale = max(1.0, float(np.max(np.abs(run.x))))
+    assert np.max(np.abs(run.x - x_ode)) <= 1e-9 * scale, (disk, control)
+    assert np.max(np.abs(run.v - v_ode)) <= 1e-6 * max(1.0, float(np.max(np.abs(run.v))))
+    assert run.n_reversals + sum(e.kind == STICK for e in run.events) >= 1  # it did move and stop at least once
+
+
+@pytest.mark.parametrize("extensions", CASES, ids=["+".join(c) for c in CASES])
+def test_batch_matches_scalar_with_extensions(extensions):
+    rng = np.random.default_rng(len(extensions) * 7 + 1)
+    cases = [_random_case(rng, extensions) for _ in range(12)]
+    cols = {k: np.array([getattr(d, a) if hasattr(d, a) else getattr(c, a) for d, c in cases])
+            for k, a in [("inertia", "inertia"), ("viscous_damping", "viscous_damping"),
+                         ("coulomb_friction", "coulomb_friction"), ("static_friction", "static_friction"),
+                         ("sample_period", "sample_period"), ("kp", "kp"), ("kd", "kd"),
+                         ("input_delay", "input_delay"), ("position_quantum", "position_quantum")]}
+    duration = 0.4
+    res = simulate_batch(x0=0.4, duration=duration, record=True, stop_growing=False, **cols)
+    for i, (disk, control) in enumerate(cases):
+        run = simulate(disk, control, InitialState(0.4), duration)
+        n = run.n_samples
+        scale = max(1.0, float(np.max(np.abs(run.x))))
+        assert np.nanmax(np.abs(res.x[i, :n] - run.x)) <= 1e-12 * scale
+        assert str(res.outcomes()[i]) == str(run.outcome) or run.outcome == "limit_cycle"
+        if run.at_rest:
+            assert res.outcome[i] == REST and res.t_rest[i] == pytest.approx(run.t_rest, abs=1e-12)
+
+
+def _digest(run) -> str:
+    return hashlib.sha256(run.x.tobytes() + run.v.tobytes() + run.u.tobytes()).hexdigest()
+
+
+def test_defaults_reproduce_the_paper_loop_bit_for_bit():
+    """The trajectories at A-F and a 40 x 40 batch grid, hashed before the extensions existed."""
+    cfg = load_config()
+    for name, point in cfg.points.items():
+        run = simulate(cfg.disk, cfg.control(point), cfg.initial, cfg.duration)
+        assert _digest(run) == GOLDEN[name]["sha256_x_v_u"], name
+        assert run.t_rest == GOLDEN[name]["t_rest"] and len(run.events) == GOLDEN[name]["n_events"]
+        explicit = ControlParameters(point.sample_period, point.kp, kd=0.0, input_delay=0.0, position_quantum=0.0)
+        same_disk = DiskParameters(cfg.disk.inertia, cfg.disk.viscous_damping, cfg.disk.coulomb_friction,
+                                   cfg.disk.coulomb_friction)
+        assert _digest(simulate(same_disk, explicit, cfg.initial, cfg.duration)) == GOLDEN[name]["sha256_x_v_u"]
+    taus = np.geomspace(2e-4, 5e-3, 40)[:, None]
+    kps = np.geomspace(0.02, 2, 40)[None, :]
+    d = cfg.disk
+    b = simulate_batch(d.inertia, d.viscous_damping, d.coulomb_friction, taus, kps, 0.4, duration=2.0)
+    digest = hashlib.sha256(b.outcome.tobytes() + b.t_rest.tobytes() + b.x_final.tobytes() + b.v_final.tobytes()
+                            + b.n_samples.tobytes()).hexdigest()
+    assert digest == GOLDEN["batch_40x40"]
+
+
+def test_static_friction_holds_until_breakaway_then_slips_with_coulomb():
+    disk = DiskParameters(7.58e-5, 1e-4, 1.05e-2, 2.0e-2)
+    # |u| = kp x0 = 0.018 N m: above fC, below fS -> never moves
+    run = simulate(disk, ControlParameters(2e-3, 0.045), InitialState(0.4), 1.0)
+    assert run.at_rest and run.t_rest == 0.0 and np.all(run.x == 0.4)
+    # the paper's disk (fS = fC) moves at the same point
+    assert simulate(DiskParameters(7.58e-5, 1e-4, 1.05e-2), ControlParameters(2e-3, 0.045),
+                    InitialState(0.4), 1.0).x[-1] < 0.4
+    # the rest band is +-fS/kp: it stops farther from the setpoint than with fS = fC
+    kp = 0.5
+    stuck = simulate(disk, ControlParameters(2e-3, kp), InitialState(0.4), 5.0)
+    assert stuck.at_rest and abs(stuck.x_rest) <= disk.static_friction / kp
+
+
+def test_delay_torque_is_zero_until_the_first_command_acts():
+    disk = DiskParameters(7.58e-5, 1e-4, 1.05e-2)
+    control = ControlParameters(1e-3, 0.5, input_delay=2.5e-3)
+    run = simulate(disk, control, InitialState(0.4), 0.02)
+    assert np.all(run.x[:3] == 0.4)  # t_0..t_2: no command acts before 2.5 ms
+    assert run.x[3] < 0.4  # from 2.5 ms the first command moves it
+    first_slip = min(e.t for e in run.events)
+    assert first_slip == pytest.approx(2.5e-3, abs=1e-15)
+
+
+def test_quantized_sampling_is_what_the_controller_sees():
+    q = 2 * math.pi / 4096
+    control = ControlParameters(2e-3, 0.5, position_quantum=q)
+    run = simulate(DiskParameters(7.58e-5, 1e-4, 1.05e-2), control, InitialState(0.4), 1.0)
+    expected = q * np.floor(run.x / q + 0.5)
+    assert np.array_equal(run.measured, expected)
+    assert np.allclose(run.u, -0.5 * run.measured, rtol=0, atol=1e-15)
+    assert Encoder(q).read(0.4) == control.measure(0.4)
+
+
+def test_noise_sequence_is_the_encoders():
+    enc = Encoder(0.0, 1e-6, seed=7)
+    run = simulate(DiskParameters(7.58e-5, 1e-4, 1.05e-2), ControlParameters(2e-3, 0.5), InitialState(0.4), 0.1,
+                   position_noise=1e-6, noise_seed=7)
+    assert np.array_equal(run.measured[:10], [enc.read(x) for x in run.x[:10]])
+
+
+def test_pd_first_sample_has_no_derivative_term():
+    control = ControlParameters(2e-3, 0.5, kd=1e-3)
+    run = simulate(DiskParameters(7.58e-5, 1e-4, 1.05e-2), control, InitialState(0.4), 0.01)
+    assert run.u[0] == -0.5 * 0.4
+    assert run.u[1] == pytest.approx(-0.5 * run.x[1] - 1e-3 * (run.x[1] - run.x[0]) / 2e-3, rel=1e-15)
+
+
+def test_pipeline_and_delay_split():
+    assert delay_split(0.0, 1e-3) == (0, 0.0)
+    assert delay_split(3e-3, 1e-3) == (3, 0.0)
+    n, off = delay_split(3.3e-3, 1e-3)
+    assert n == 3 and off == pytest.approx(3e-4)
+    line = CommandPipeline(2, 1e-4)
+    got = [line.push(float(k)) for k in range(1, 6)]
+    assert got == [(0.0, 0.0), (0.0, 0.0), (0.0, 1.0), (1.0, 2.0), (2.0, 3.0)]
+
+
+@pytest.mark.parametrize("kwargs, name", [({"static_friction": 0.01}, "static_friction"),
+                                          ({"static_friction": math.nan}, "static_friction")])
+def test_bad_static_friction(kwargs, name):
+    with pytest.raises(ParameterError, match=name):
+        DiskParameters(7.58e-5, 1e-4, 1.05e-2, **kwargs)
+
+
+@pytest.mark.parametrize("name, value", [("kd", -1.0), ("input_delay", -1e-3), ("input_delay", math.inf),
+                                         ("position_quantum", -1e-6), ("kd", math.nan)])
+def test_bad_control_extension(name, value):
+    with pytest.raises(ParameterError, match=name):
+        ControlParameters(2e-3, 0.5, **{name: value})
+    with pytest.raises(ParameterError, match=name):
+        simulate_batch(7.58e-5, 1e-4, 1.05e-2, 2e-3, 0.5, 0.4, duration=0.1, **{name: value})
