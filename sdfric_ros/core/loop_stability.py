@@ -57,7 +57,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from sdfric_ros.core.exponential import phi1, phi2
-from sdfric_ros.core.parameters import DiskParameters, check_real
+from sdfric_ros.core.parameters import DiskParameters, check_real, delay_split
 
 __all__ = ["split_delay", "loop_matrix", "loop_spectral_radius", "loop_kp_max", "loop_p_max", "small_theta_kp_max",
            "KP_SCAN_TOP", "MAX_DELAY_RATIO"]
@@ -68,13 +68,13 @@ KP_SCAN_TOP = 1e6
 _KAPPA_SCAN_TOP = 1e6
 #: Scan points per decade of kappa (the first crossing of radius 1 is bracketed on this grid).
 _PER_DECADE = 16
-_SNAP = 1e-12
 #: The largest d / tau allowed: the state has d / tau + 4 components (a dense eigenvalue problem).
 MAX_DELAY_RATIO = 1000.0
 
 
 def split_delay(delay_ratio: float) -> tuple[int, float]:
-    """``d / tau = n + phi`` with integer ``n >= 0`` and ``0 <= phi < 1`` (phi within 1e-12 of 0 or 1 snapped).
+    """``d / tau = n + phi`` with integer ``n >= 0`` and ``0 <= phi < 1`` (phi within 1e-9 of 0 or 1 snapped): the
+    simulators' split (:func:`sdfric_ros.core.parameters.delay_split`), as a ratio.
 
     Parameters
     ----------
@@ -97,13 +97,7 @@ def split_delay(delay_ratio: float) -> tuple[int, float]:
     ((0, 0.0), (1, 0.0), (2, 0.5), (3, 0.0))
     """
     delay_ratio = check_real("delay_ratio", delay_ratio, low=0.0, high=MAX_DELAY_RATIO)
-    n = math.floor(delay_ratio)
-    phi = delay_ratio - n
-    if phi < _SNAP:
-        phi = 0.0
-    elif phi > 1.0 - _SNAP:
-        n, phi = n + 1, 0.0
-    return int(n), float(phi)
+    return delay_split(delay_ratio, 1.0)
 
 
 def _zoh(theta: float, h: float) -> tuple[np.ndarray, np.ndarray]:
