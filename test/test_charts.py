@@ -50,12 +50,13 @@ def colour_fraction(png: Path, colour: str) -> float:
 
 #: The fill each chart kind must show: the stable region, or the simulated rest and growing cells.
 FILLS = {"dimensionless-frictionless": [figure.YELLOW], "dimensionless-friction": [figure.YELLOW],
-         "dimensional": [figure.YELLOW], "simulated": [charts.SIM_COLOURS["rest"], charts.SIM_COLOURS["growing"]]}
+         "dimensional": [figure.YELLOW], "simulated": [charts.SIM_COLOURS["rest"], charts.SIM_COLOURS["growing"]],
+         "delay": [figure.YELLOW]}
 
 
 @pytest.mark.parametrize("kind", KINDS)
 def test_every_kind_writes_png_and_svg_of_the_requested_size(kind: str, tmp_path: Path, capsys) -> None:
-    extra = ["--grid", "12", "--duration", "2"] if kind == "simulated" else []
+    extra = {"simulated": ["--grid", "12", "--duration", "2"], "delay": ["--duration", "0.5"]}.get(kind, [])
     png, svg = tmp_path / "c.png", tmp_path / "c.svg"
     assert main(["chart", "--kind", kind, "--out", str(png), "--width", "640", "--height", "480", *extra]) == 0
     assert main(["chart", "--kind", kind, "--out", str(svg), "--size", "900x500", *extra]) == 0
@@ -285,3 +286,18 @@ def test_undamped_disk_b_zero_charts_and_eq24(tmp_path: Path) -> None:
                         band=0.05, name="Eq. 24")
     assert a.compared > 30 and a.disagree == 0
     assert main(["chart", "--kind", "dimensional", "--config", str(cfg), "--out", str(tmp_path / "d.png")]) == 0
+
+
+def test_delay_chart_curves_shrink_with_the_delay_and_match_eq24_without_it() -> None:
+    """kp_max(tau) falls as 1/(1 + 2 delta) at small theta; the simulated kp_cr at delta = 0 is Eq. 24's."""
+    from sdfric_ros.charts.curves import delay_curves
+    tau = np.linspace(5e-4, 4e-3, 8)
+    c = delay_curves(CONFIG, tau, (0.0, 0.5, 1.0), simulated_points=3, duration=3.0)
+    k0, k5, k1 = (c[f"kp_max_delta_{r}_Nm_per_rad"] for r in ("0", "0.5", "1"))
+    assert np.all(k5 < k0) and np.all(k1 < k5)
+    assert np.allclose(k5 / k0, 0.5, rtol=0.01) and np.allclose(k1 / k0, 1 / 3, rtol=0.01)
+    sim0, eq24 = c["kp_cr_delta_0_Nm_per_rad"], c["kp_eq24_Nm_per_rad"]
+    ok = np.isfinite(sim0)
+    assert ok.sum() == 3
+    assert np.allclose(sim0[ok], eq24[ok], rtol=5e-3)  # the simulated limit is a lower bound within the tolerance
+    assert np.all(c["kp_cr_delta_1_Nm_per_rad"][ok] < sim0[ok])

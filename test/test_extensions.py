@@ -174,3 +174,72 @@ def test_bad_control_extension(name, value):
         ControlParameters(2e-3, 0.5, **{name: value})
     with pytest.raises(ParameterError, match=name):
         simulate_batch(7.58e-5, 1e-4, 1.05e-2, 2e-3, 0.5, 0.4, duration=0.1, **{name: value})
+
+
+# --- the CLI: flags, JSON keys, config keys ---------------------------------------------------------
+
+def _json(capsys, argv):
+    from sdfric_ros.cli.main import main
+    assert main(argv) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_stability_delay_and_kd_limits(capsys):
+    b, tau = 1e-4, 1e-3
+    out = _json(capsys, ["stability", "--tau", "1e-3", "--kp", "0.1", "--delay", "5e-4", "--json"])
+    assert out["kp_max"] == pytest.approx(0.100, rel=0.01) and out["kp_cr_method"] == "simulated"
+    assert out["x0_cr"] is None and out["kp_cr"] > out["kp_max"]
+    out = _json(capsys, ["stability", "--tau", "1e-3", "--kp", "0.1", "--kd", "1e-4", "--json"])
+    assert out["kp_max"] == pytest.approx(2 * (b + 1e-4) / tau, rel=0.01)
+    plain = _json(capsys, ["stability", "--tau", "1e-3", "--kp", "0.1", "--json"])
+    assert plain["kp_cr_method"] == "eq24" and plain["kp_max"] == pytest.approx(2 * b / tau, rel=0.01)
+    q = _json(capsys, ["stability", "--tau", "1e-3", "--kp", "0.1", "--quantum", "1e-3", "--json"])
+    assert q["kp_cr_method"] == "eq24" and q["kp_passivity"] == pytest.approx(min(2 * b / tau, 2 * 1.05e-2 / 1e-3))
+    assert q["rest_band"] == pytest.approx(1.05e-2 / 0.1 + 5e-4)
+    fs = _json(capsys, ["stability", "--tau", "2e-3", "--kp", "0.5", "--fs", "1.5e-2", "--json"])
+    assert fs["kp_cr_method"] == "simulated" and fs["rest_band"] == pytest.approx(1.5e-2 / 0.5)
+
+
+def test_simulated_kp_cr_agrees_with_eq24_on_the_paper_loop():
+    """The simulated route reproduces Eq. 24 where both apply (a lower bound within its tolerance)."""
+    from sdfric_ros.core import loop_limits, stability
+    disk = DiskParameters(7.58e-5, 1e-4, 1.05e-2)
+    for tau in (1.25e-3, 2e-3, 4e-3):
+        eq24 = stability.kp_critical(disk, tau, 0.4)
+        sim = loop_limits.simulated_kp_critical(disk, ControlParameters(tau, 1.0), 0.4)
+        assert sim == pytest.approx(eq24, rel=3e-3) and sim <= eq24 * (1 + loop_limits.KP_CR_RTOL)
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["stability", "--tau", "2e-3", "--kp", "0.5", "--fs", "1e-3"], "static_friction = 0.001 is below"),
+    (["stability", "--tau", "2e-3", "--kp", "0.5", "--delay", "-1e-3"], "--delay = -0.001 is out of range"),
+    (["simulate", "--point", "A", "--kd", "nan"], "--kd = nan is not finite"),
+    (["simulate", "--point", "A", "--quantum", "2"], "--quantum = 2 is out of range"),
+    (["chart", "--kind", "delay", "--delay", "inf"], "--delay = inf is not finite"),
+])
+def test_bad_extension_flags_one_line_exit_2(argv, needle, capsys):
+    from sdfric_ros.cli.main import main
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert needle in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_simulate_and_points_take_the_extensions(capsys, tmp_path):
+    out = _json(capsys, ["simulate", "--point", "A", "--delay", "1e-3", "--json"])
+    assert out["outcome"] == "growing"  # A sits close to its limit: half a sample of delay destabilises it
+    cfg = tmp_path / "ext.yaml"
+    cfg.write_text("disk: {inertia: 7.58e-5, viscous_damping: 1.0e-4, coulomb_friction: 1.05e-2, "
+                   "static_friction: 1.2e-2}\ninitial: {position: 0.4}\n"
+                   "control: {kd: 5.0e-5, input_delay: 2.0e-4, position_quantum: 1.5e-3}\n"
+                   "points: {P: {sample_period: 1.0e-3, kp: 0.2}}\n")
+    rows = _json(capsys, ["points", "--config", str(cfg), "--json"])
+    assert rows[0]["kp_cr_method"] == "simulated" and rows[0]["outcome"] in ("rest", "growing", "undecided")
+    disk = DiskParameters(7.58e-5, 1e-4, 1.05e-2, 1.2e-2)
+    control = ControlParameters(1e-3, 0.2, kd=5e-5, input_delay=2e-4, position_quantum=1.5e-3)
+    run = simulate(disk, control, InitialState(0.4), 5.0)
+    assert rows[0]["outcome"] == run.outcome and rows[0]["t_rest"] == run.t_rest
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(cfg.read_text().replace("static_friction: 1.2e-2", "static_friction: 1.0e-2"))
+    from sdfric_ros.cli.main import main
+    assert main(["points", "--config", str(bad)]) == 2
+    assert "static_friction = 0.01 is below coulomb_friction" in capsys.readouterr().err

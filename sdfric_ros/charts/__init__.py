@@ -10,4 +10,4 @@
 __all__ = ["KINDS"]
 
 #: ``sdfric chart --kind``: the paper's Fig. 1, Fig. 3, Fig. 4 and the brute-force simulated chart.
-KINDS = ("dimensionless-frictionless", "dimensionless-friction", "dimensional", "simulated")
+KINDS = ("dimensionless-frictionless", "dimensionless-friction", "dimensional", "simulated", "delay")

@@ -18,18 +18,21 @@ from __future__ import annotations
 import csv
 import io
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 
 from sdfric_ros.core import stability
 from sdfric_ros.core.batch import GROWING, REST, UNDECIDED, simulate_batch
-from sdfric_ros.core.config import Config
+from sdfric_ros.core.config import Config, Point
 from sdfric_ros.core.errors import ConfigError, ParameterError
+from sdfric_ros.core.loop_limits import eq24_applies, simulated_kp_critical
+from sdfric_ros.core.loop_stability import loop_kp_max
 
-__all__ = ["dimensionless_curves", "dimensional_curves", "write_curves_csv", "read_curves_csv", "nice_ceil",
+__all__ = ["dimensionless_curves", "dimensional_curves", "simulated_limit_curve", "delay_curves",
+           "SIMULATED_LIMIT_POINTS", "write_curves_csv", "read_curves_csv", "nice_ceil",
            "default_ranges", "check_range", "simulate_grid", "Agreement", "agreement", "AGREEMENT_BAND"]
 
 #: Relative half-width of the band around an analytic limit left out of the simulated-chart comparison.
@@ -70,25 +73,90 @@ def dimensionless_curves(theta: np.ndarray, sigma_over_x0: float | None = None) 
 
 
 def dimensional_curves(config: Config, tau: np.ndarray) -> dict[str, np.ndarray]:
-    """Fig. 4 boundaries [N m/rad] of the config's disk at the sampling periods ``tau`` [s].
+    """Fig. 4 boundaries [N m/rad] of the config's disk and loop at the sampling periods ``tau`` [s].
 
-    Columns: ``tau_s``; ``kp_frictionless_Nm_per_rad`` (:func:`stability.kp_max`,
-    viscous damping only); ``kp_describing_function_Nm_per_rad``
-    (:func:`stability.kp_df_max` with the config's V; NaN where V is
-    ``self_consistent``, which has no single curve); ``kp_eq24_Nm_per_rad``
-    (:func:`stability.kp_critical` for the config's |x0 - x_d|, NaN where none).
+    Columns: ``tau_s``; ``kp_frictionless_Nm_per_rad`` (:func:`stability.kp_max`, viscous damping only;
+    with a delay or kd the augmented map's :func:`~sdfric_ros.core.loop_stability.loop_kp_max`);
+    ``kp_describing_function_Nm_per_rad`` (the same with the describing function's damping, the config's
+    V; NaN where V is ``self_consistent``, which has no single curve); ``kp_eq24_Nm_per_rad``
+    (:func:`stability.kp_critical` for the config's |x0 - x_d|, NaN where none).  Where Eq. 24 does not
+    carry over (delay, kd, fS > fC) that column is NaN and ``kp_cr_simulated_Nm_per_rad`` holds the
+    simulated limit (:func:`~sdfric_ros.core.loop_limits.simulated_kp_critical` at up to
+    :data:`SIMULATED_LIMIT_POINTS` periods, interpolated linearly between them).
     """
     tau = np.asarray(tau, dtype=float)
     disk = config.disk
-    frictionless = disk.with_damping(disk.viscous_damping, 0.0)
     x0 = abs(config.initial.position - config.setpoint)
     v_amp = config.velocity_amplitude if isinstance(config.velocity_amplitude, float) else None
-    kp_f = np.array([stability.kp_max(frictionless, t)[0] for t in tau.tolist()])
-    kp_df = np.array([stability.kp_df_max(disk, t, v_amp)[0] if v_amp else math.nan for t in tau.tolist()])
-    kp_cr = np.array([_none_to_nan(stability.kp_critical(disk, t, x0)) if x0 > 0 else math.nan
-                      for t in tau.tolist()])
-    return {"tau_s": tau, "kp_frictionless_Nm_per_rad": kp_f, "kp_describing_function_Nm_per_rad": kp_df,
-            "kp_eq24_Nm_per_rad": kp_cr}
+    probe = config.control(Point("curve", float(tau[0]) if tau.size else 1e-3, 1.0))
+    if probe.kd == 0.0 and probe.input_delay == 0.0:
+        frictionless = disk.with_damping(disk.viscous_damping, 0.0)
+        kp_f = np.array([stability.kp_max(frictionless, t)[0] for t in tau.tolist()])
+        kp_df = np.array([stability.kp_df_max(disk, t, v_amp)[0] if v_amp else math.nan for t in tau.tolist()])
+    else:
+        kp_f = np.array([loop_kp_max(disk, t, probe.kd, probe.input_delay) for t in tau.tolist()])
+        effective = stability.effective_disk(disk, v_amp) if v_amp else None
+        kp_df = np.array([loop_kp_max(effective, t, probe.kd, probe.input_delay) if v_amp else math.nan
+                          for t in tau.tolist()])
+    out = {"tau_s": tau, "kp_frictionless_Nm_per_rad": kp_f, "kp_describing_function_Nm_per_rad": kp_df}
+    if eq24_applies(probe, disk):
+        out["kp_eq24_Nm_per_rad"] = np.array([_none_to_nan(stability.kp_critical(disk, t, x0)) if x0 > 0 else math.nan
+                                              for t in tau.tolist()])
+    else:
+        out["kp_eq24_Nm_per_rad"] = np.full(tau.shape, math.nan)
+        out["kp_cr_simulated_Nm_per_rad"] = simulated_limit_curve(config, tau)
+    return out
+
+
+#: The simulated kp_cr curve is computed at this many sampling periods at most (then interpolated).
+SIMULATED_LIMIT_POINTS = 24
+
+
+def simulated_limit_curve(config: Config, tau: np.ndarray, duration: float | None = None) -> np.ndarray:
+    """The simulated Coulomb-extended limit kp_cr(tau) of the config's loop from its |x0 - x_d| [N m/rad]."""
+    tau = np.asarray(tau, dtype=float)
+    x0 = abs(config.initial.position - config.setpoint)
+    if x0 == 0.0 or tau.size == 0:
+        return np.full(tau.shape, math.nan)
+    # from a tenth of the range on: below it the runs cost 10x the samples and the limit is far above any chart
+    coarse = tau if tau.size <= SIMULATED_LIMIT_POINTS else np.linspace(max(tau[0], 0.1 * tau[-1]), tau[-1],
+                                                                           SIMULATED_LIMIT_POINTS)
+    control = config.control(Point("curve", float(coarse[0]), 1.0))
+    values = simulated_kp_critical(config.disk, control, x0, duration=duration or config.duration,
+                                   sample_periods=coarse)
+    if coarse is tau:
+        return values
+    return np.interp(tau, coarse, values, left=math.nan, right=math.nan)
+
+
+def delay_curves(config: Config, tau: np.ndarray, delay_ratios: Sequence[float] = (0.0, 0.25, 0.5, 1.0),
+                 simulated_points: int = 16, duration: float | None = None) -> dict[str, np.ndarray]:
+    """kp_max(tau) and the simulated kp_cr(tau) of the config's disk for input delays ``delta tau``.
+
+    Columns ``tau_s``, ``kp_max_delta_<d>_Nm_per_rad`` (analytic, at every tau), ``kp_cr_delta_<d>_Nm_per_rad``
+    (the exact batch simulation from the config's x0, at ``simulated_points`` periods, NaN between) and
+    ``kp_eq24_Nm_per_rad`` (the paper's Eq. 24 for delta = 0 where it applies).
+    """
+    tau = np.asarray(tau, dtype=float)
+    disk = config.disk
+    x0 = abs(config.initial.position - config.setpoint)
+    base = config.control(Point("curve", float(tau[0]), 1.0))
+    out: dict[str, np.ndarray] = {"tau_s": tau}
+    picks = np.unique(np.linspace(np.searchsorted(tau, 0.1 * tau[-1]), tau.size - 1,
+                                  min(simulated_points, tau.size)).round().astype(int))
+    for ratio in delay_ratios:
+        label = f"{ratio:g}"
+        out[f"kp_max_delta_{label}_Nm_per_rad"] = np.array(
+            [loop_kp_max(disk, t, base.kd, ratio * t) for t in tau.tolist()])
+        column = np.full(tau.shape, math.nan)
+        if x0 > 0:  # the delay is delta tau: each period its own delay
+            column[picks] = simulated_kp_critical(disk, base, x0, duration=duration or config.duration,
+                                                  sample_periods=tau[picks], delay_ratio=ratio)
+        out[f"kp_cr_delta_{label}_Nm_per_rad"] = column
+    if eq24_applies(replace(base, input_delay=0.0), disk) and x0 > 0:
+        out["kp_eq24_Nm_per_rad"] = np.array([_none_to_nan(stability.kp_critical(disk, t, x0))
+                                              for t in tau.tolist()])
+    return out
 
 
 def write_curves_csv(curves: dict[str, np.ndarray], path: str | Path) -> None:
@@ -160,11 +228,12 @@ def simulate_grid(config: Config, *, grid: int = 200, duration: float = 3.0, tau
     kp = np.linspace(kp_range[0], kp_range[1], grid)
     taus, kps = np.meshgrid(tau, kp)
     d = config.disk
+    c = config.control(Point("grid", float(tau[0]), 1.0))
     res = simulate_batch(d.inertia, d.viscous_damping, d.coulomb_friction, taus, kps, config.initial.position,
                          config.initial.velocity, duration=duration, setpoint=config.setpoint,
-                         max_effort=config.max_effort, progress=progress)
+                         max_effort=config.max_effort, static_friction=d.static_friction if d.has_stiction else None,
+                         kd=c.kd, input_delay=c.input_delay, position_quantum=c.position_quantum, progress=progress)
     return tau, kp, res.outcome
-
 
 
 @dataclass(frozen=True)

@@ -21,6 +21,11 @@ Chart kinds (:data:`KINDS`):
     The exact batch simulator on a (tau, kp) grid from the config's x0: every cell
     coloured rest / growing / undecided after the given duration, the analytic
     boundaries overlaid.
+``delay``
+    kp_max(tau) of the delayed loop and the simulated kp_cr(tau) for d = 0, 0.25, 0.5, 1 tau.
+
+``dimensional`` and ``simulated`` draw the config's loop with every extension (fS, kd, delay, quantum):
+where Eq. 24 does not carry over its curve is replaced by the simulated kp_cr.
 
 Examples
 --------
@@ -42,15 +47,15 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
 from sdfric_ros.charts import KINDS
-from sdfric_ros.charts.curves import (AGREEMENT_BAND, agreement, check_range, default_ranges, dimensional_curves,
-                                      dimensionless_curves, simulate_grid)
+from sdfric_ros.charts.curves import (AGREEMENT_BAND, agreement, check_range, default_ranges, delay_curves,
+                                      dimensional_curves, dimensionless_curves, simulate_grid)
 from sdfric_ros.charts.figure import GREEN, GREY, RED, YELLOW, new_figure
 from sdfric_ros.core.batch import BATCH_OUTCOMES
 from sdfric_ros.core.config import Config
 from sdfric_ros.core.errors import ParameterError
 
 __all__ = ["KINDS", "Chart", "chart_dimensionless", "chart_dimensional", "chart_operating_point", "chart_simulated",
-           "make_chart"]
+           "chart_delay", "DELAY_RATIOS", "make_chart"]
 
 SIM_COLOURS = {"rest": "#b9e4b0", "growing": "#f4a6a6", "undecided": "#c8c8c8"}
 
@@ -123,18 +128,21 @@ def _draw_boundaries(ax, curves: dict[str, np.ndarray], config: Config, *, fill:
     kp_f = curves["kp_frictionless_Nm_per_rad"]
     kp_df = curves["kp_describing_function_Nm_per_rad"]
     kp_cr = curves["kp_eq24_Nm_per_rad"]
+    cr_label = "Eq. 24"
+    if "kp_cr_simulated_Nm_per_rad" in curves:  # delay, kd or fS > fC: Eq. 24 does not carry over
+        kp_cr, cr_label = curves["kp_cr_simulated_Nm_per_rad"], "simulated"
     x0 = abs(config.initial.position - config.setpoint)
     v = config.velocity_amplitude
     v_text = f"V = {v:g} rad/s" if isinstance(v, float) else "V self-consistent"
     if fill:
         ax.fill_between(tau_ms, 0.0, kp_f, color=YELLOW, lw=0, label="stable without dry friction")
         ax.fill_between(tau_ms, kp_f, kp_cr, where=np.isfinite(kp_cr), color=GREEN, alpha=0.45, lw=0,
-                        label=f"stable by Coulomb friction (Eq. 24, $x_0$ = {x0:g} rad)")
+                        label=f"stable by Coulomb friction ({cr_label}, $x_0$ = {x0:g} rad)")
         if np.isfinite(kp_df).any():
             ax.fill_between(tau_ms, 0.0, kp_df, facecolor="none", edgecolor=GREY, hatch="//", lw=0,
                             label=f"stable, describing function ({v_text})")
     ax.plot(tau_ms, kp_f, color="k", lw=1.8, label="frictionless limit $k_{p,max}$")
-    ax.plot(tau_ms, kp_cr, color=GREEN, lw=2.2, label="Eq. 24 limit $k_{p,cr}$")
+    ax.plot(tau_ms, kp_cr, color=GREEN, lw=2.2, label=f"{cr_label} limit $k_{{p,cr}}$")
     if np.isfinite(kp_df).any():
         ax.plot(tau_ms, kp_df, color=GREY, lw=1.8, ls="--", label="describing-function limit")
 
@@ -157,8 +165,13 @@ def _dimensional_axes(ax, disk_text: str, tau_hi: float, kp_hi: float, title: st
 
 def _disk_text(config: Config) -> str:
     d = config.disk
-    return (f"m = {d.inertia:.4g} kg m², b = {d.viscous_damping:.4g} N m s, fC = {d.coulomb_friction:.4g} N m, "
+    text = (f"m = {d.inertia:.4g} kg m², b = {d.viscous_damping:.4g} N m s, fC = {d.coulomb_friction:.4g} N m, "
             f"x0 = {config.initial.position:g} rad, v0 = {config.initial.velocity:g} rad/s")
+    extra = [f"fS = {d.static_friction:.4g} N m"] if d.has_stiction else []
+    extra += [f"{label} = {value:.4g} {unit}" for label, value, unit in
+              (("kd", config.kd, "N m s/rad"), ("d", config.input_delay, "s"), ("q", config.position_quantum, "rad"))
+              if value]
+    return text + ("\n" + ", ".join(extra) if extra else "")
 
 
 def chart_dimensional(config: Config, *, tau_max: float | None = None, kp_max: float | None = None,
@@ -241,10 +254,11 @@ def chart_simulated(config: Config, *, grid: int = 200, duration: float = 3.0, t
     chart.data.update(tau=tau, kp=kp, outcome=outcome, duration=duration, counts=counts)
     chart.notes.append(", ".join(f"{v} {k}" for k, v in counts.items()) + f" of {grid * grid} cells")
     limits = dimensional_curves(config, tau)
-    for key, label in (("kp_eq24_Nm_per_rad", "Eq. 24"), ("kp_describing_function_Nm_per_rad",
+    for key, label in (("kp_eq24_Nm_per_rad", "Eq. 24"), ("kp_cr_simulated_Nm_per_rad", "simulated kp_cr"),
+                       ("kp_describing_function_Nm_per_rad",
                                                           "describing function"),
                        ("kp_frictionless_Nm_per_rad", "frictionless limit")):
-        if np.isfinite(limits[key]).any():
+        if key in limits and np.isfinite(limits[key]).any():
             a = agreement(tau, kp, outcome, limits[key], band=AGREEMENT_BAND, name=label)
             chart.data[f"agreement {label}"] = a
             chart.notes.append(a.line())
@@ -268,6 +282,53 @@ def _draw_simulated(ax, tau: np.ndarray, kp: np.ndarray, outcome: np.ndarray, cu
     return counts
 
 
+DELAY_RATIOS = (0.0, 0.25, 0.5, 1.0)
+
+
+def chart_delay(config: Config, *, tau_max: float | None = None, kp_max: float | None = None,
+                duration: float = 3.0, n: int = 200, simulated_points: int = 12, width: int = 1000,
+                height: int = 700, progress: Callable[[float], None] | None = None) -> Chart:
+    """The stability region shrinking with the input delay d = delta tau, delta in :data:`DELAY_RATIOS`.
+
+    Solid: the frictionless limit kp_max(tau) of the augmented exact map; markers and dotted lines: the
+    Coulomb-extended limit kp_cr(tau) found by exact simulation from the config's x0 (``duration`` s per
+    run); dashed: the paper's Eq. 24 without delay.
+    """
+    d_tau, d_kp = default_ranges(config)
+    tau_hi = check_range("tau_max", tau_max, d_tau)
+    kp_hi = check_range("kp_max", kp_max, d_kp)
+    tau = np.linspace(tau_hi / n, tau_hi, n)
+    curves = delay_curves(config, tau, DELAY_RATIOS, simulated_points=simulated_points, duration=duration)
+    if progress is not None:
+        progress(1.0)
+    fig = new_figure(width, height)
+    ax = fig.add_subplot(1, 1, 1)
+    tau_ms = tau * 1e3
+    colours = ("k", "C0", "C1", "C3")
+    ax.fill_between(tau_ms, 0.0, curves["kp_max_delta_0_Nm_per_rad"], color=YELLOW, lw=0,
+                    label="stable without dry friction, d = 0")
+    for ratio, colour in zip(DELAY_RATIOS, colours):
+        label = f"{ratio:g}"
+        ax.plot(tau_ms, curves[f"kp_max_delta_{label}_Nm_per_rad"], color=colour, lw=1.8,
+                label=f"frictionless $k_{{p,max}}$, d = {label} τ")
+        cr = curves[f"kp_cr_delta_{label}_Nm_per_rad"]
+        ok = np.isfinite(cr)
+        if ok.any():
+            ax.plot(tau_ms[ok], cr[ok], color=colour, lw=1.2, ls=":", marker="o", ms=4,
+                    label=f"simulated $k_{{p,cr}}$, d = {label} τ")
+    if "kp_eq24_Nm_per_rad" in curves:
+        ax.plot(tau_ms, curves["kp_eq24_Nm_per_rad"], color=GREEN, lw=1.4, ls="--", label="Eq. 24 (d = 0)")
+    _draw_points(ax, config)
+    _dimensional_axes(ax, _disk_text(config), tau_hi, kp_hi, "Stability limits with an input delay d = δ τ")
+    ax.legend(loc="upper right", fontsize=8, framealpha=0.92, ncol=2)
+    fig.tight_layout()
+    chart = Chart(KINDS[4], fig, curves)
+    a = tau.size // 2
+    chart.notes.append("kp_max at tau = {:.3g} ms: ".format(tau[a] * 1e3) + ", ".join(
+        f"d = {r:g} tau: {curves[f'kp_max_delta_{r:g}_Nm_per_rad'][a]:.4g}" for r in DELAY_RATIOS) + " N m/rad")
+    return chart
+
+
 def make_chart(kind: str, config: Config, *, sigma_over_x0: float = 1.0, grid: int = 200, duration: float = 3.0,
                tau_max: float | None = None, kp_max: float | None = None, width: int = 1000, height: int = 700,
                progress: Callable[[float], None] | None = None) -> Chart:
@@ -281,4 +342,7 @@ def make_chart(kind: str, config: Config, *, sigma_over_x0: float = 1.0, grid: i
     if kind == KINDS[3]:
         return chart_simulated(config, grid=grid, duration=duration, tau_max=tau_max, kp_max=kp_max,
                                width=width, height=height, progress=progress)
+    if kind == KINDS[4]:
+        return chart_delay(config, tau_max=tau_max, kp_max=kp_max, duration=duration, width=width, height=height,
+                           progress=progress)
     raise ParameterError(f"kind = {kind!r} is not known: allowed {', '.join(KINDS)}")

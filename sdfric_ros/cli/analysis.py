@@ -6,15 +6,14 @@ import argparse
 
 from sdfric_ros.cli.common import add_disk_options, config_from_args, print_json, real, table
 from sdfric_ros.core import stability
-from sdfric_ros.core.config import load_config
+from sdfric_ros.core.config import Point, load_config
 from sdfric_ros.core.errors import ConfigError
-from sdfric_ros.core.parameters import ControlParameters
 from sdfric_ros.core.point_analysis import ANALYTIC_KEYS, analyse_point, analytic, finite_or_none
 
 __all__ = ["register"]
 
 POINT_COLUMNS = ("name", "tau", "kp", "theta", "p", "rho", "region", "frictionless_stable", "df_stable",
-                 "coulomb_stable", "x0_cr", "kp_cr", "outcome", "t_rest", "envelope", "r", "c")
+                 "coulomb_stable", "x0_cr", "kp_cr", "kp_max", "outcome", "t_rest", "envelope", "r", "c")
 
 
 def run_points(args: argparse.Namespace) -> int:
@@ -33,7 +32,7 @@ def run_points(args: argparse.Namespace) -> int:
 
 def run_stability(args: argparse.Namespace) -> int:
     config = config_from_args(args)
-    control = ControlParameters(args.tau, args.kp, config.setpoint, config.max_effort)
+    control = config.control(Point("cli", args.tau, args.kp))
     out = analytic("cli", config.disk, control, config.initial.position - config.setpoint,
                    config.velocity_amplitude)
     if args.json:

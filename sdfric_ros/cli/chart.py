@@ -10,7 +10,7 @@ import argparse
 from pathlib import Path
 
 from sdfric_ros.charts import KINDS
-from sdfric_ros.cli.common import add_size_options, figure_size, int_in, real
+from sdfric_ros.cli.common import add_loop_options, add_size_options, config_from_args, figure_size, int_in, real
 from sdfric_ros.core.config import load_config
 from sdfric_ros.core.errors import ConfigError
 from sdfric_ros.core.progress import Progress
@@ -28,7 +28,7 @@ def run_chart(args: argparse.Namespace) -> int:
     out = check_output(args.out or f"chart_{args.kind}.png")
     if args.csv:
         check_output(args.csv, "--csv", formats=None)
-    config = load_config(args.config)
+    config = config_from_args(args)
     with Progress(f"chart {args.kind}") as bar:
         chart = make_chart(args.kind, config, sigma_over_x0=args.sigma_over_x0, grid=args.grid,
                            duration=args.duration, tau_max=args.tau_max, kp_max=args.kp_max,
@@ -65,7 +65,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("chart", help="stability charts (Fig. 1, 3, 4) and the brute-force simulated chart")
     p.add_argument("--kind", choices=KINDS, required=True,
                    help="dimensionless-frictionless (Fig. 1), dimensionless-friction (Fig. 3), "
-                        "dimensional (Fig. 4), simulated (exact batch simulation on a grid)")
+                        "dimensional (Fig. 4), simulated (exact batch simulation on a grid), delay (the limits "
+                        "for input delays 0, 0.25, 0.5, 1 tau)")
     p.add_argument("--config", metavar="FILE", help="YAML configuration (default: config/paper.yaml)")
     p.add_argument("--out", metavar="FILE.png|.svg", help="output image (default chart_KIND.png)")
     p.add_argument("--csv", metavar="FILE", help="write the boundary curves, one column per curve (SI units)")
@@ -79,6 +80,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="dimensional/simulated: largest sampling period [s] (default from the config's points)")
     p.add_argument("--kp-max", type=real("kp-max", low=0.0, low_open=True, high=1e6),
                    help="dimensional/simulated: largest gain [N m/rad] (default from the config's points)")
+    add_loop_options(p)
     add_size_options(p, 1000, 700)
     p.set_defaults(func=run_chart)
 

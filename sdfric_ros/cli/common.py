@@ -14,7 +14,7 @@ from sdfric_ros.core.formatting import format_value
 from sdfric_ros.core.parameters import LIMITS, check_real, shown
 
 __all__ = ["Parser", "real", "int_in", "add_size_options", "figure_size", "print_json", "table",
-           "add_disk_options", "config_from_args", "point_from_args", "MIN_PX", "MAX_PX"]
+           "add_disk_options", "add_loop_options", "config_from_args", "point_from_args", "MIN_PX", "MAX_PX"]
 
 MIN_PX, MAX_PX = 100, 10000
 
@@ -132,6 +132,7 @@ def add_disk_options(p: argparse.ArgumentParser, *, with_run: bool = False) -> N
     p.add_argument("--b", type=real("b", "viscous_damping"), help="viscous damping [N m s]")
     p.add_argument("--fc", type=real("fc", "coulomb_friction"), help="Coulomb friction [N m]")
     p.add_argument("--x0", type=real("x0", "initial_position"), help="initial angle [rad]")
+    add_loop_options(p)
     if with_run:
         p.add_argument("--v0", type=real("v0", "initial_velocity"), help="initial angular velocity [rad/s]")
         p.add_argument("--setpoint", type=real("setpoint", "setpoint"), help="desired angle x_d [rad]")
@@ -139,13 +140,29 @@ def add_disk_options(p: argparse.ArgumentParser, *, with_run: bool = False) -> N
                        help="simulated time [s] (at most 1e7 sampling instants)")
 
 
+def add_loop_options(p: argparse.ArgumentParser) -> None:
+    """The extensions of the paper's loop: ``--fs --kd --delay --quantum`` (defaults: the config's, else the paper's)."""
+    p.add_argument("--fs", type=real("fs", "static_friction"),
+                   help="static (breakaway) friction fS >= fC [N m] (default fC)")
+    p.add_argument("--kd", type=real("kd", "kd"), help="derivative gain of the PD law [N m s/rad] (default 0)")
+    p.add_argument("--delay", type=real("delay", "input_delay"),
+                   help="input delay d [s]: a command acts from t_j + d (default 0)")
+    p.add_argument("--quantum", type=real("quantum", "position_quantum"),
+                   help="encoder step q [rad] of the position the controller sees (default 0: exact)")
+
+
 def config_from_args(args: argparse.Namespace) -> Config:
     """The config file with the command line's overrides."""
     config = load_config(args.config)
-    return config.with_overrides(inertia=args.m, viscous_damping=args.b, coulomb_friction=args.fc,
-                                 initial_position=args.x0, initial_velocity=getattr(args, "v0", None),
+    return config.with_overrides(inertia=getattr(args, "m", None), viscous_damping=getattr(args, "b", None),
+                                 coulomb_friction=getattr(args, "fc", None),
+                                 initial_position=getattr(args, "x0", None),
+                                 initial_velocity=getattr(args, "v0", None),
                                  setpoint=getattr(args, "setpoint", None),
-                                 duration=getattr(args, "duration", None))
+                                 duration=getattr(args, "duration", None),
+                                 static_friction=getattr(args, "fs", None), kd=getattr(args, "kd", None),
+                                 input_delay=getattr(args, "delay", None),
+                                 position_quantum=getattr(args, "quantum", None))
 
 
 def point_from_args(args: argparse.Namespace, config: Config) -> Point:

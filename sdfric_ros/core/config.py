@@ -7,7 +7,8 @@ Two layouts are read:
 * a ROS 2 parameters file (``/**: ros__parameters: {...}`` or per-node
   sections) as given to the nodes with ``--params-file``: its ``inertia,
   viscous_damping, coulomb_friction, initial_position, initial_velocity,
-  sample_period, kp, setpoint, max_effort`` make one point named after the file.
+  sample_period, kp, setpoint, max_effort`` (and the extensions ``static_friction, kd, input_delay,
+  position_quantum``) make one point named after the file.
 
 Every value is validated; an error names the key, the value and what is allowed.
 """
@@ -26,9 +27,11 @@ from sdfric_ros.core.contracts import TABLE1_VELOCITY_AMPLITUDE
 from sdfric_ros.core.errors import ConfigError
 from sdfric_ros.core.parameters import LIMITS, ControlParameters, DiskParameters, InitialState, check_double
 
-__all__ = ["SELF_CONSISTENT", "Point", "Config", "package_config_dir", "default_config_path", "read_yaml",
+__all__ = ["SELF_CONSISTENT", "STATIC_FRICTION_UNSET", "Point", "Config", "package_config_dir", "default_config_path", "read_yaml",
            "ros_parameters", "read_ros_params_file", "load_config"]
 
+#: ``static_friction: -1.0`` in a ROS params file (the nodes' default): fS = fC.
+STATIC_FRICTION_UNSET = -1.0
 #: ``velocity_amplitude: self_consistent``: V = x0 omega_d of the describing-function model itself.
 SELF_CONSISTENT = "self_consistent"
 
@@ -52,9 +55,13 @@ class Config:
     velocity_amplitude: float | str = TABLE1_VELOCITY_AMPLITUDE
     duration: float = 5.0
     source: str = "<defaults>"
+    kd: float = 0.0
+    input_delay: float = 0.0
+    position_quantum: float = 0.0
 
     def control(self, point: Point) -> ControlParameters:
-        return ControlParameters(point.sample_period, point.kp, self.setpoint, self.max_effort)
+        return ControlParameters(point.sample_period, point.kp, self.setpoint, self.max_effort, self.kd,
+                                 self.input_delay, self.position_quantum)
 
     def point(self, name: str) -> Point:
         if name not in self.points:
@@ -66,13 +73,16 @@ class Config:
         """A copy with command-line overrides (None keeps the file's value)."""
         disk = self.disk
         d = {k: v for k, v in values.items() if v is not None}
-        disk = DiskParameters(d.get("inertia", disk.inertia), d.get("viscous_damping", disk.viscous_damping),
-                              d.get("coulomb_friction", disk.coulomb_friction))
+        fc = d.get("coulomb_friction", disk.coulomb_friction)
+        # a new fC without a new fS keeps fS = fC if the file had no stiction (fS would otherwise fall below fC)
+        fs = d.get("static_friction", disk.static_friction if disk.has_stiction else None)
+        disk = DiskParameters(d.get("inertia", disk.inertia), d.get("viscous_damping", disk.viscous_damping), fc, fs)
         initial = InitialState(d.get("initial_position", self.initial.position),
                                d.get("initial_velocity", self.initial.velocity))
         setpoint = LIMITS["setpoint"].check(d.get("setpoint", self.setpoint), "setpoint")
         duration = LIMITS["duration"].check(d.get("duration", self.duration), "duration")
-        return replace(self, disk=disk, initial=initial, setpoint=setpoint, duration=duration)
+        loop = {k: LIMITS[k].check(d.get(k, getattr(self, k)), k) for k in ("kd", "input_delay", "position_quantum")}
+        return replace(self, disk=disk, initial=initial, setpoint=setpoint, duration=duration, **loop)
 
 
 def package_config_dir() -> Path:
@@ -282,20 +292,23 @@ def load_config(path: str | Path | None = None) -> Config:
         return _from_ros_parameters(ros, source, Path(path).stem)
     _check_keys(data, ("disk", "initial", "control", "describing_function", "run", "points"), "config")
     disk_s = _mapping(data.get("disk"), "disk")
-    _check_keys(disk_s, ("inertia", "viscous_damping", "coulomb_friction"), "disk")
+    _check_keys(disk_s, ("inertia", "viscous_damping", "coulomb_friction", "static_friction"), "disk")
     for key in ("inertia", "viscous_damping", "coulomb_friction"):
         if key not in disk_s:
             raise ConfigError(f"disk.{key} is missing in {source!r}: it is required (SI units)")
     disk = DiskParameters(*(_value(disk_s, key, f"disk.{key}", key) for key in
-                            ("inertia", "viscous_damping", "coulomb_friction")))
+                            ("inertia", "viscous_damping", "coulomb_friction")),
+                          _value(disk_s, "static_friction", "disk.static_friction", "static_friction")
+                          if "static_friction" in disk_s else None)
     init_s = _mapping(data.get("initial"), "initial")
     _check_keys(init_s, ("position", "velocity"), "initial")
     initial = InitialState(_value(init_s, "position", "initial.position", "initial_position", 0.0),
                            _value(init_s, "velocity", "initial.velocity", "initial_velocity", 0.0))
     ctrl_s = _mapping(data.get("control"), "control")
-    _check_keys(ctrl_s, ("setpoint", "max_effort"), "control")
+    _check_keys(ctrl_s, ("setpoint", "max_effort", "kd", "input_delay", "position_quantum"), "control")
     setpoint = _value(ctrl_s, "setpoint", "control.setpoint", "setpoint", 0.0)
     max_effort = _value(ctrl_s, "max_effort", "control.max_effort", "max_effort", math.inf)
+    loop = {key: _value(ctrl_s, key, f"control.{key}", key, 0.0) for key in ("kd", "input_delay", "position_quantum")}
     df_s = _mapping(data.get("describing_function"), "describing_function")
     _check_keys(df_s, ("velocity_amplitude",), "describing_function")
     velocity_amplitude = _velocity_amplitude(df_s.get("velocity_amplitude", TABLE1_VELOCITY_AMPLITUDE),
@@ -313,7 +326,7 @@ def load_config(path: str | Path | None = None) -> Config:
         points[str(name)] = Point(str(name), _value(spec, "sample_period", f"points.{name}.sample_period",
                                                     "sample_period"),
                                   _value(spec, "kp", f"points.{name}.kp", "kp"))
-    return Config(disk, initial, points, setpoint, max_effort, velocity_amplitude, duration, source)
+    return Config(disk, initial, points, setpoint, max_effort, velocity_amplitude, duration, source, **loop)
 
 
 def _value(section: dict, key: str, where: str, limit: str, default: float | None = None) -> float:
@@ -330,7 +343,11 @@ def _from_ros_parameters(p: dict, source: str, name: str) -> Config:
             return default
         return check_double(key, p[key], LIMITS[key])
 
-    disk = DiskParameters(get("inertia"), get("viscous_damping"), get("coulomb_friction"))
+    fs = p.get("static_friction", STATIC_FRICTION_UNSET)
+    if fs != STATIC_FRICTION_UNSET:  # -1.0 (the nodes' default): fS = fC
+        fs = check_double("static_friction", fs, LIMITS["static_friction"])
+    disk = DiskParameters(get("inertia"), get("viscous_damping"), get("coulomb_friction"),
+                          None if fs == STATIC_FRICTION_UNSET else fs)
     initial = InitialState(get("initial_position", 0.0), get("initial_velocity", 0.0))
     points = {}
     if "sample_period" in p or "kp" in p:
@@ -338,4 +355,5 @@ def _from_ros_parameters(p: dict, source: str, name: str) -> Config:
     max_effort = get("max_effort", math.inf)
     va = p.get("velocity_amplitude", TABLE1_VELOCITY_AMPLITUDE)
     return Config(disk, initial, points, get("setpoint", 0.0), max_effort,
-                  _velocity_amplitude(va, "velocity_amplitude"), 5.0, source)
+                  _velocity_amplitude(va, "velocity_amplitude"), 5.0, source, get("kd", 0.0), get("input_delay", 0.0),
+                  get("position_quantum", 0.0))

@@ -89,6 +89,10 @@ class AnalyticRow(TypedDict):
     coulomb_stable: bool
     x0_cr: float | None
     kp_cr: float | None
+    kp_max: float | None
+    kp_cr_method: str
+    kp_passivity: float | None
+    rest_band: float | None
 
 
 class SimulationRow(TypedDict):

@@ -224,6 +224,7 @@ def _kappa_max(theta: float, gamma: float, n: int, phi: float, kappa_top: float)
     # the slow multiplier is ~ 1 - kappa / (theta + gamma): start where it is 1 - 1e-7 (resolved, and far
     # below any limit, which scales as theta + gamma)
     low = 1e-7 * (theta + gamma) / (1.0 + theta + gamma)
+    low = max(low, kappa_top * 1e-250)  # nearly undamped: a limit below this is reported as 0 (unstable)
     if low >= kappa_top:
         return math.inf
     decades = math.log10(kappa_top / low)

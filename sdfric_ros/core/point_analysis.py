@@ -23,18 +23,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
-from sdfric_ros.core import stability
+from sdfric_ros.core import loop_limits, loop_stability, stability
 from sdfric_ros.core.config import SELF_CONSISTENT, Config, Point
-from sdfric_ros.core.contracts import AnalyticRow, Envelope, PointRow, SimulationRow
+from sdfric_ros.core.contracts import AnalyticRow, Envelope, PointRow, Region, SimulationRow
 from sdfric_ros.core.envelope import EnvelopeEstimate, classify, estimate_envelope
 from sdfric_ros.core.parameters import ControlParameters, DiskParameters, InitialState, dimensionless
 from sdfric_ros.core.simulator import SimulationResult, simulate
 
 __all__ = ["ANALYTIC_KEYS", "SIMULATION_KEYS", "finite_or_none", "velocity_amplitude", "analytic",
-           "PredictedEnvelope", "predicted_envelope", "Margins", "margins", "RunSummary", "run_point",
+           "PredictedEnvelope", "predicted_envelope", "simulated_envelope", "Margins", "margins", "RunSummary", "run_point",
            "analyse_point"]
 
 ANALYTIC_KEYS = tuple(AnalyticRow.__annotations__)
@@ -96,26 +97,63 @@ def analytic(name: str, disk: DiskParameters, control: ControlParameters, x0: fl
         JSON-ready: inf and NaN are None.
     """
     g = dimensionless(disk, control)
-    ch = stability.characteristic_si(disk, control)
     v_amp = velocity_amplitude(disk, control.kp, x0, v_setting)
-    df = stability.df_stable(disk, control, v_amp) if v_amp else None
+    tau = control.sample_period
+    if control.kd == 0.0 and control.input_delay == 0.0:
+        kp_max = stability.kp_max(disk, tau)[0]  # the closed form (Eq. 16)
+    else:
+        kp_max = loop_stability.loop_kp_max(disk, tau, control.kd, control.input_delay)
+    method = loop_limits.kp_cr_method(control, disk)
+    if control.kd == 0.0 and control.input_delay == 0.0:  # the paper's two multipliers (Eq. 14-16)
+        ch = stability.characteristic_si(disk, control)
+        rho, vartheta, region = ch.rho, ch.vartheta, ch.region
+        frictionless = stability.frictionless_stable(disk, control)
+        df = stability.df_stable(disk, control, v_amp) if v_amp else None
+    else:  # the augmented map of the delayed PD loop
+        rho, vartheta, region = _dominant(disk, control)
+        frictionless = rho < 1.0
+        df = (loop_stability.loop_spectral_radius(stability.effective_disk(disk, v_amp), tau, control.kp,
+                                                  control.kd, control.input_delay) < 1.0) if v_amp else None
+    if method == "eq24":
+        coulomb = stability.coulomb_stable(disk, control, x0)
+        x0_cr = stability.x0_critical(disk, control)
+        kp_cr = stability.kp_critical(disk, tau, abs(x0)) if x0 else None
+    else:
+        coulomb = loop_limits.simulated_coulomb_stable(disk, control, x0)
+        x0_cr = None  # Eq. 23 does not carry over
+        kp_cr = loop_limits.simulated_kp_critical(disk, control, x0) if x0 else None
     return {
         "name": name,
-        "tau": control.sample_period,
+        "tau": tau,
         "kp": control.kp,
         "theta": finite_or_none(g.theta),
         "p": finite_or_none(g.p),
         "sigma": finite_or_none(g.sigma),
         "delta": finite_or_none(g.delta),
-        "rho": finite_or_none(ch.rho),
-        "vartheta": finite_or_none(ch.vartheta),
-        "region": ch.region,
-        "frictionless_stable": stability.frictionless_stable(disk, control),
+        "rho": finite_or_none(rho),
+        "vartheta": finite_or_none(vartheta),
+        "region": region,
+        "frictionless_stable": frictionless,
         "df_stable": df,
-        "coulomb_stable": stability.coulomb_stable(disk, control, x0),
-        "x0_cr": finite_or_none(stability.x0_critical(disk, control)),
-        "kp_cr": finite_or_none(stability.kp_critical(disk, control.sample_period, abs(x0)) if x0 else None),
+        "coulomb_stable": coulomb,
+        "x0_cr": finite_or_none(x0_cr),
+        "kp_cr": finite_or_none(kp_cr),
+        "kp_max": finite_or_none(kp_max),
+        "kp_cr_method": method,
+        "kp_passivity": finite_or_none(loop_limits.passivity_kp(disk, control)),
+        "rest_band": finite_or_none(loop_limits.rest_band(disk, control)),
     }
+
+
+def _dominant(disk: DiskParameters, control: ControlParameters) -> tuple[float, float, Region]:
+    """Spectral radius, argument of the dominant multiplier and its region for the augmented map."""
+    z = np.linalg.eigvals(loop_stability.loop_matrix(disk, control.sample_period, control.kp, control.kd,
+                                                     control.input_delay))
+    top = z[np.argmax(np.abs(z))]
+    rho = float(abs(top))
+    if abs(top.imag) > 1e-12 * max(rho, 1e-300):
+        return rho, abs(float(np.angle(top))), "complex"
+    return rho, 0.0 if top.real >= 0 else math.pi, "real_positive" if top.real >= 0 else "real_negative"
 
 
 @dataclass(frozen=True)
@@ -145,8 +183,12 @@ def predicted_envelope(disk: DiskParameters, control: ControlParameters, first_a
     -------
     PredictedEnvelope
         Where r or Delta is not finite (real multipliers, kp = 0) the class is ``growing``
-        for r > 1 and ``convex`` otherwise, and ``c`` is NaN.
+        for r > 1 and ``convex`` otherwise, and ``c`` is NaN.  Where Eq. 23/24 do not carry over
+        (input delay, kd > 0, fS > fC: :func:`~sdfric_ros.core.loop_limits.eq24_applies`) the envelope is
+        that of the exact simulation from ``A_0`` at rest (:func:`simulated_envelope`).
     """
+    if not loop_limits.eq24_applies(control, disk):
+        return simulated_envelope(disk, control, first_amplitude)
     r = stability.half_cycle_ratio(stability.characteristic_si(disk, control))
     delta = disk.coulomb_friction / control.kp if control.kp > 0 else math.inf
     first = abs(float(first_amplitude))
@@ -155,6 +197,21 @@ def predicted_envelope(disk: DiskParameters, control: ControlParameters, first_a
         envelope, q = classify(r, c, first)
         return PredictedEnvelope(envelope, r, c, q, delta, first)
     return PredictedEnvelope(Envelope.GROWING if r > 1 else Envelope.CONVEX, r, math.nan, None, delta, first)
+
+
+@lru_cache(maxsize=64)
+def simulated_envelope(disk: DiskParameters, control: ControlParameters, first_amplitude: float,
+                       duration: float = 5.0) -> PredictedEnvelope:
+    """The envelope of the exact run from ``x_d + |A_0|`` at rest, estimated as the monitor does (noise-free)."""
+    first = abs(float(first_amplitude))
+    run = simulate(disk, control, InitialState(control.setpoint + first, 0.0), duration)
+    env = estimate_envelope(run.t, run.x, setpoint=control.setpoint, noise=0.0)
+    delta = disk.static_friction / control.kp if control.kp > 0 else math.inf
+    envelope = env.envelope
+    if run.outcome == "growing" or run.diverged:
+        envelope = Envelope.GROWING
+    return PredictedEnvelope(envelope, env.r if env.r is not None else math.nan,
+                             env.c if env.c is not None else math.nan, env.q, delta, first)
 
 
 class Margins(dict):
@@ -179,24 +236,41 @@ def margins(disk: DiskParameters, control: ControlParameters, first_amplitude: f
     >>> round(m["kp_over_kp_max"], 3), round(m["kp_over_kp_cr"], 3), m["df_stable"], str(m["envelope"])
     (4.998, 0.981, True, 'concave')
     """
+    return Margins(_margins(disk, control, float(f"{abs(float(first_amplitude)):.4g}"), velocity_amplitude))
+
+
+@lru_cache(maxsize=32)
+def _margins(disk: DiskParameters, control: ControlParameters, amplitude: float,
+             velocity_amplitude: float | None) -> Margins:
+    """:func:`margins` (cached: the monitor asks every diagnostics period; simulated limits cost a few runs)."""
     tau, kp = control.sample_period, control.kp
-    amplitude = abs(float(first_amplitude))
-    limit, _ = stability.kp_max(disk, tau)
-    critical = stability.kp_critical(disk, tau, amplitude) if amplitude > 0.0 else None
+    limit = loop_stability.loop_kp_max(disk, tau, control.kd, control.input_delay)
+    eq24 = loop_limits.eq24_applies(control, disk)
+    if amplitude <= 0.0:
+        critical = None
+    elif eq24:
+        critical = stability.kp_critical(disk, tau, amplitude)
+    else:
+        critical = loop_limits.simulated_kp_critical(disk, control, amplitude)
     safe = critical if critical is not None and critical > limit else limit
+    df = None
+    if velocity_amplitude:
+        effective = stability.effective_disk(disk, velocity_amplitude)
+        df = loop_stability.loop_spectral_radius(effective, tau, kp, control.kd, control.input_delay) < 1.0
     out = Margins(kp_over_kp_max=finite_or_none(kp / limit) if limit > 0 else None,
                   kp_over_kp_cr=finite_or_none(kp / critical) if critical else None,
-                  df_stable=(stability.df_stable(disk, control, velocity_amplitude)
-                             if velocity_amplitude else None),
-                  kp_safe=finite_or_none(safe), tau_safe=_tau_safe(disk, control, amplitude),
+                  df_stable=df, kp_safe=finite_or_none(safe), tau_safe=_tau_safe(disk, control, amplitude),
                   envelope=predicted_envelope(disk, control, amplitude).envelope if kp > 0 else None)
     return out
 
 
 def _tau_safe(disk: DiskParameters, control: ControlParameters, amplitude: float) -> float | None:
-    """The largest tau at this kp that the Eq. 24 verdict calls stable (None if none in 1e-6..1e3 tau)."""
+    """The largest tau at this kp that is stable from ``amplitude`` (the Eq. 24 verdict, or the exact simulation
+    where Eq. 24 does not carry over); None if none in 1e-6..1e3 tau."""
     if control.kp <= 0.0 or amplitude <= 0.0:
         return None
+    if not loop_limits.eq24_applies(control, disk):
+        return loop_limits.simulated_tau_safe(disk, control, amplitude)
 
     def stable(tau: float) -> bool:
         return stability.coulomb_stable(disk, ControlParameters(tau, control.kp, control.setpoint), amplitude)
