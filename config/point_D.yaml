@@ -9,11 +9,15 @@
     coulomb_friction: 1.05e-2 # fC [N m]
     initial_position: 0.4     # x0 [rad]
     initial_velocity: 0.0     # v0 [rad/s]
+    static_friction: -1.0     # fS [N m] breakaway torque; -1: equal to coulomb_friction
     # the controller (monitor: for the theory)
     sample_period: 0.00033     # tau [s]; sim mode: the lockstep step (read-only)
     kp: 0.6                   # [N m/rad], tunable at run time
     setpoint: 0.0             # x_d [rad], tunable at run time
     max_effort: .inf          # torque clamp [N m]; the paper has none
+    kd: 0.0                   # derivative gain [N m s/rad] (backward difference); 0: the P law
+    input_delay: 0.0          # the drive's delay [s]: a command acts this long after its sample
+    position_quantum: 0.0     # encoder step [rad] of the published position; 0: exact
     joint_name: disk_joint
     time_mode: sim            # sim (lockstep, /clock from the plant) | realtime (wall clock)
     diagnostic_period: 0.25   # [s]
@@ -22,6 +26,10 @@
     # plant
     publish_period: 5.0e-4    # realtime mode: /joint_states period [s]
     command_timeout: 0.1      # watchdog [s]: no command -> torque 0
+    position_noise: 0.0       # encoder noise std [rad] before quantization; 0: none
+    noise_seed: 0             # its seed (the sequence of sdfric simulate's)
+    position_limit: 1.0e+6    # divergence guard [rad]: torque off beyond it until ~/reset
+    velocity_limit: 1.0e+6    # divergence guard [rad/s]
     sim_duration: 0.0         # sim mode: stop at this simulated time [s]; 0 = run for ever
     wait_for_nodes: "controller, monitor"  # sim mode: before sample 0, wait for these nodes' readers
     min_subscribers: 0        # sim mode: further /joint_states readers to wait for (a recorder, a collector)
@@ -31,7 +39,8 @@
     velocity_amplitude: 32.4593  # describing-function V [rad/s] (Table 1)
     hysteresis: 0.0           # envelope estimator [rad]; 0: automatic (8 sigma-hat or 3 encoder counts)
     noise: -1.0               # position noise sigma [rad]; -1: estimated from the data, 0: noise-free
-    controller_node: /controller  # the theory follows this controller's kp, setpoint, sample_period
+    controller_node: /controller  # the theory follows this controller's kp, kd, setpoint, sample_period
+    plant_node: /plant        # realtime: the theory uses this plant's measured loop delay
     rest_time: 0.05           # envelope estimator [s]
     # recording (monitor; read-only): record:=true writes a new bag under bag_dir per run
     record: false

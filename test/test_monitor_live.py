@@ -25,13 +25,16 @@ def test_the_monitor_theory_follows_the_controllers_kp(domain, tmp_path):
     procs = [harness.start(n, harness.node_command(n, [CONFIG / "sdfric.yaml"], {"time_mode": "realtime"}), env,
                            tmp_path) for n in ("plant", "controller", "monitor")]
     try:
-        assert collector.spin_until(lambda: (_status(collector, "monitor:").get("n_samples") or 0) > 10, 120, procs)
+        def settled() -> bool:  # realtime: the theory uses the measured delay; an extended one is simulated first
+            st = _status(collector, "monitor:")
+            return (st.get("n_samples") or 0) > 10 and st.get("theory_pending") is False
+        assert collector.spin_until(settled, 120, procs)
         before = _status(collector, "monitor:")
         assert before["kp"] == 0.5
         out = subprocess.run([sys.executable, "-m", "sdfric_ros", "param", "set", "/controller", "kp", "0.3"],
                              env=env, capture_output=True, text=True, timeout=120)
         assert out.returncode == 0, out.stderr
-        assert collector.spin_until(lambda: _status(collector, "monitor:").get("kp") == 0.3, 60, procs)
+        assert collector.spin_until(lambda: _status(collector, "monitor:").get("kp") == 0.3 and settled(), 60, procs)
         after = _status(collector, "monitor:")
         assert after["theory_p"] == pytest.approx(before["theory_p"] * 0.3 / 0.5, rel=1e-9)  # p = m kp / b^2
         own = subprocess.run([sys.executable, "-m", "sdfric_ros", "param", "get", "/monitor", "kp"], env=env,

@@ -420,3 +420,28 @@ def test_two_joint_stand_in_driver_replaces_the_plant(domain, tmp_path):
     assert np.max(np.abs(np.asarray(xs) - ref.x)) <= 1e-12
     mon = collector.status["monitor: disk_joint"]
     assert mon["envelope"] == "concave" and mon["agree"] is True
+
+
+def test_lockstep_reproduces_simulate_with_every_extension(tmp_path):
+    """Static friction, PD, input delay (not a whole number of samples), encoder quantum and noise: the nodes'
+    loop is ``simulate()`` with the same parameters, sample for sample (published = what the controller saw)."""
+    import math
+    from sdfric_ros.core.parameters import ControlParameters, DiskParameters, InitialState
+    q = 2 * math.pi / 2**16
+    ext = {"static_friction": 1.4e-2, "kd": 5e-5, "input_delay": 6.5e-4, "position_quantum": q,
+           "position_noise": 2e-6, "noise_seed": 11, "sample_period": 1e-3, "kp": 0.25}
+    run = harness.run_loop([CONFIG / "point_A.yaml"], 2.2, overrides=ext, log_dir=tmp_path)
+    disk = DiskParameters(7.58e-5, 1e-4, 1.05e-2, 1.4e-2)
+    control = ControlParameters(1e-3, 0.25, kd=5e-5, input_delay=6.5e-4, position_quantum=q)
+    ref = simulate(disk, control, InitialState(0.4), 2.2, position_noise=2e-6, noise_seed=11)
+    assert run.completed, run.outputs
+    s = run.samples
+    assert len(s.x) == ref.n_samples >= 2000
+    assert float(np.max(np.abs(np.asarray(s.x) - ref.measured))) <= 1e-12
+    assert np.array_equal(np.array([c[0] for c in run.commands]), ref.u)
+    assert ref.n_reversals >= 2  # it moved and reversed: the extensions were exercised
+    mon = run.monitor
+    assert mon["theory_kp_cr_method"] == "simulated" and mon["theory_delay_source"] == "configured"
+    assert mon["theory_delay"] == pytest.approx(6.5e-4)
+    plant = run.status["plant: disk_joint"]
+    assert plant["input_delay"] == pytest.approx(6.5e-4) and plant["guard"] == "ok"

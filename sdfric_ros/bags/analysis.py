@@ -47,7 +47,7 @@ from sdfric_ros.core.diagnostics import LOOP_PARAMETERS, TEXT_PARAMETERS, from_t
 from sdfric_ros.core.envelope import EnvelopeEstimate, EnvelopeEstimator
 from sdfric_ros.core.errors import BagError, UsageError
 from sdfric_ros.core.identification import Identification, Identifier, with_envelope
-from sdfric_ros.core.parameters import ControlParameters, DiskParameters
+from sdfric_ros.core.parameters import DiskParameters, control_from_mapping, disk_from_mapping
 from sdfric_ros.core.point_analysis import analytic, finite_or_none, margins, predicted_envelope
 from sdfric_ros.core.run_report import identification_keys, run_keys
 
@@ -169,7 +169,9 @@ def config_parameters(path: str, point: str | None) -> dict[str, object]:
     cfg = load_config(path)
     out: dict[str, object] = {"inertia": cfg.disk.inertia, "viscous_damping": cfg.disk.viscous_damping,
                               "coulomb_friction": cfg.disk.coulomb_friction, "setpoint": cfg.setpoint,
-                              "initial_position": cfg.initial.position}
+                              "initial_position": cfg.initial.position,
+                              "static_friction": cfg.disk.static_friction if cfg.disk.has_stiction else -1.0,
+                              "kd": cfg.kd, "input_delay": cfg.input_delay, "position_quantum": cfg.position_quantum}
     if isinstance(cfg.velocity_amplitude, float):
         out["velocity_amplitude"] = cfg.velocity_amplitude
     if point is not None:
@@ -225,8 +227,8 @@ def theory_of(params: dict, estimate: EnvelopeEstimate, x_first: float, setpoint
     """
     if not all(isinstance(params.get(k), float) for k in THEORY_INPUTS):
         return None, None
-    disk = DiskParameters(params["inertia"], params["viscous_damping"], params["coulomb_friction"])
-    control = ControlParameters(params["sample_period"], params["kp"], setpoint)
+    disk = disk_from_mapping(params)
+    control = control_from_mapping(params, setpoint)
     x0 = float(params["initial_position"]) - setpoint if isinstance(params.get("initial_position"), float) \
         else x_first - setpoint
     theory: dict = dict(analytic("bag", disk, control, x0, params.get("velocity_amplitude",
@@ -425,13 +427,14 @@ def _margins(params: dict, estimate: EnvelopeEstimate, ident: Identification | N
             and (ident.coulomb_friction or 0.0) >= 0.0:
         disk, which = DiskParameters(ident.inertia, ident.viscous_damping, ident.coulomb_friction), "identified"
     elif all(isinstance(params.get(k), float) for k in ("inertia", "viscous_damping", "coulomb_friction")):
-        disk = DiskParameters(params["inertia"], params["viscous_damping"], params["coulomb_friction"])
+        disk = disk_from_mapping(params)
         which = "configured"
     if disk is None:
         return None, None
     first = estimate.amplitudes[0] if estimate.amplitudes else x_first - setpoint
     v_amp = _number(params, "velocity_amplitude") or TABLE1_VELOCITY_AMPLITUDE
-    return dict(margins(disk, ControlParameters(tau, kp, setpoint), first, v_amp)), which
+    control = control_from_mapping({**params, "sample_period": tau, "kp": kp}, setpoint)
+    return dict(margins(disk, control, first, v_amp)), which
 
 
 def messages_lost(bag: BagContents) -> int:

@@ -28,7 +28,8 @@ from typing import Callable, NamedTuple, Sequence
 import numpy as np
 
 __all__ = ["JointStateSample", "JointSeries", "JointReading", "JointReader", "encode_joint_state", "joint_state_encoder", "decode_joint_state",
-           "joint_series", "joint_names", "float64_array_encoder", "decode_float64_array", "encode_diagnostic_array",
+           "joint_series", "joint_names", "float64_array_encoder", "decode_float64_array", "SAMPLE_STAMP_LABEL",
+           "stamped_command_encoder", "decode_command", "encode_diagnostic_array",
            "decode_diagnostic_array", "stamp_parts"]
 
 _U32 = {"<": struct.Struct("<I"), ">": struct.Struct(">I")}
@@ -179,25 +180,58 @@ def float64_array_encoder(n: int = 1) -> Callable[..., bytes]:
     return encode
 
 
+#: The label of the one layout dimension of a realtime command: ``sample_stamp_ns=<stamp of the state it is
+#: computed from>`` (size 1, stride 1 -- a consumer reading the layout sees a 1-element array).  The plant
+#: measures the loop's delay from it; ros2_control's forward command controllers ignore the layout.
+SAMPLE_STAMP_LABEL = "sample_stamp_ns="
+
+
+def stamped_command_encoder() -> Callable[[float, int], bytes]:
+    """``f(u, stamp_ns) -> bytes``: Float64MultiArray ``data=[u]`` whose layout names the state sample's stamp.
+
+    >>> decode_command(stamped_command_encoder()(0.25, 1_700_000_000_123_456_789))
+    ((0.25,), 1700000000123456789)
+    """
+    def encode(u: float, stamp_ns: int) -> bytes:
+        label = f"{SAMPLE_STAMP_LABEL}{int(stamp_ns)}".encode() + b"\x00"
+        buf = bytearray(b"\x00\x01\x00\x00")
+        buf += struct.pack("<II", 1, len(label)) + label
+        _align(buf, 4)
+        buf += struct.pack("<III", 1, 1, 0)  # size, stride, data_offset
+        buf += struct.pack("<I", 1)
+        _align(buf, 8)
+        buf += struct.pack("<d", u)
+        return bytes(buf)
+    return encode
+
+
 def decode_float64_array(data: bytes | memoryview) -> tuple[float, ...]:
     """The ``data`` of a CDR std_msgs/Float64MultiArray (either endianness; the layout is skipped).
 
     >>> decode_float64_array(float64_array_encoder(2)(1.0, -2.5))
     (1.0, -2.5)
     """
+    return decode_command(data)[0]
+
+
+def decode_command(data: bytes | memoryview) -> tuple[tuple[float, ...], int | None]:
+    """``(data, sample stamp [ns] or None)`` of a CDR Float64MultiArray command (:data:`SAMPLE_STAMP_LABEL`)."""
     e = _endianness(data)
     u32 = _U32[e]
+    stamp = None
     try:
         dims = u32.unpack_from(data, 4)[0]
         o = 8
         for _ in range(dims):  # MultiArrayDimension: string label, u32 size, u32 stride
-            _, o = _get_string(data, o, u32, "replace")
+            label, o = _get_string(data, o, u32, "replace")
+            if label.startswith(SAMPLE_STAMP_LABEL) and label[len(SAMPLE_STAMP_LABEL):].isdigit():
+                stamp = int(label[len(SAMPLE_STAMP_LABEL):])
             o = _pad(o, 4) + 8
         o = _pad(o, 4) + 4  # data_offset
         values, _ = _float64s(data, o, e)
     except (struct.error, UnicodeDecodeError) as exc:
         raise ValueError(f"malformed Float64MultiArray: {exc}") from None
-    return values
+    return values, stamp
 
 
 def encode_diagnostic_array(stamp: float, statuses: Sequence[dict]) -> bytes:

@@ -32,7 +32,7 @@ __all__ = ["LOOP_PARAMETERS", "SETTING_KEYS", "TEXT_PARAMETERS", "to_text", "fro
 #: Numeric loop parameters in every monitor status: the theory's inputs and the estimator's settings.
 LOOP_PARAMETERS = ("sample_period", "kp", "setpoint", "max_effort", "inertia", "viscous_damping",
                    "coulomb_friction", "initial_position", "velocity_amplitude", "hysteresis_setting", "rest_time",
-                   "noise_setting")
+                   "noise_setting", "static_friction", "kd", "input_delay", "position_quantum")
 #: Loop parameters published under another key: the estimator's ``hysteresis`` and ``noise`` parameters (the
 #: status's ``hysteresis`` and ``noise_std`` keys are the values in force, estimated from the data).
 SETTING_KEYS = {"hysteresis_setting": "hysteresis", "noise_setting": "noise"}

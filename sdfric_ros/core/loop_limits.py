@@ -25,6 +25,8 @@ Examples
 from __future__ import annotations
 
 import math
+from dataclasses import replace
+from functools import lru_cache
 
 import numpy as np
 
@@ -105,6 +107,8 @@ def simulated_kp_critical(disk: DiskParameters, control: ControlParameters, x0: 
         (1e-3 kp_max) does not come to rest, or every gain up to 1e6 does.
     """
     single = sample_periods is None
+    if single and delay_ratio is None:  # the monitor, analytic and margins ask for the same one: computed once
+        return _kp_critical_one(disk, replace(control, kp=0.0), abs(float(x0)), float(duration))
     taus = np.atleast_1d(np.asarray([control.sample_period] if single else sample_periods, dtype=float))
     delays = np.full(taus.shape, control.input_delay) if delay_ratio is None else delay_ratio * taus
     x0 = abs(float(x0))
@@ -165,6 +169,16 @@ def simulated_tau_safe(disk: DiskParameters, control: ControlParameters, x0: flo
         if high / low - 1.0 <= KP_CR_RTOL:
             break
     return low
+
+
+@lru_cache(maxsize=64)
+def _kp_critical_one(disk: DiskParameters, control: ControlParameters, x0: float, duration: float) -> float | None:
+    return _as_value(simulated_kp_critical(disk, control, x0, duration, np.array([control.sample_period])))
+
+
+def _as_value(values: np.ndarray) -> float | None:
+    value = float(values[0])
+    return value if math.isfinite(value) else None
 
 
 def passivity_kp(disk: DiskParameters, control: ControlParameters) -> float:

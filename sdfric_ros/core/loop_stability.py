@@ -56,6 +56,7 @@ import math
 import numpy as np
 from scipy.optimize import brentq
 
+from sdfric_ros.core.errors import ParameterError
 from sdfric_ros.core.exponential import phi1, phi2
 from sdfric_ros.core.parameters import DiskParameters, check_real, delay_split
 
@@ -69,7 +70,7 @@ _KAPPA_SCAN_TOP = 1e6
 #: Scan points per decade of kappa (the first crossing of radius 1 is bracketed on this grid).
 _PER_DECADE = 16
 #: The largest d / tau allowed: the state has d / tau + 4 components (a dense eigenvalue problem).
-MAX_DELAY_RATIO = 1000.0
+MAX_DELAY_RATIO = 100.0
 
 
 def split_delay(delay_ratio: float) -> tuple[int, float]:
@@ -79,7 +80,7 @@ def split_delay(delay_ratio: float) -> tuple[int, float]:
     Parameters
     ----------
     delay_ratio : float
-        0 <= d / tau <= :data:`MAX_DELAY_RATIO` (1000).
+        0 <= d / tau <= :data:`MAX_DELAY_RATIO` (100: the matrix grows with the delay).
 
     Returns
     -------
@@ -140,6 +141,9 @@ def _scaled(disk: DiskParameters, sample_period: float, kd: float, input_delay: 
     tau = check_real("sample_period", sample_period, low=0.0, low_open=True)
     kd = check_real("kd", kd, low=0.0)
     d = check_real("input_delay", input_delay, low=0.0)
+    if d / tau > MAX_DELAY_RATIO:
+        raise ParameterError(f"input_delay = {d:g} s is {d / tau:.4g} sample periods of {tau:g} s: allowed at most "
+                             f"{MAX_DELAY_RATIO:g} for the frictionless theory (the state grows with the delay)")
     n, phi = split_delay(d / tau)
     return disk.beta * tau, kd * tau / disk.inertia, n, phi, tau * tau / disk.inertia
 

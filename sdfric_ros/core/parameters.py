@@ -25,7 +25,8 @@ from dataclasses import dataclass
 from sdfric_ros.core.errors import ParameterError
 
 __all__ = ["check_real", "check_double", "describe_range", "shown", "Limit", "LIMITS", "DiskParameters",
-           "ControlParameters", "delay_split", "InitialState", "Dimensionless", "dimensionless"]
+           "ControlParameters", "delay_split", "InitialState", "Dimensionless", "dimensionless",
+           "EXTENSION_DEFAULTS", "disk_from_mapping", "control_from_mapping"]
 
 
 def shown(value: object, limit: int = 60) -> str:
@@ -337,3 +338,29 @@ def dimensionless(disk: DiskParameters, control: ControlParameters) -> Dimension
         p = math.inf if control.kp > 0 else 0.0
     delta = fc / control.kp if control.kp > 0 else math.inf
     return Dimensionless(beta=beta, theta=beta * control.sample_period, sigma=sigma, p=p, delta=delta)
+
+
+#: The extensions' keys of a parameter mapping (ROS parameters, monitor statuses, JSON) and their defaults.
+EXTENSION_DEFAULTS = {"static_friction": -1.0, "kd": 0.0, "input_delay": 0.0, "position_quantum": 0.0}
+
+
+def _number(mapping: dict, key: str, default: float) -> float:
+    value = mapping.get(key, default)
+    return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else default
+
+
+def disk_from_mapping(mapping: dict) -> DiskParameters:
+    """The disk of a parameter mapping (``inertia``, ``viscous_damping``, ``coulomb_friction``, and
+    ``static_friction`` where a negative value, the nodes' default -1, is fS = fC)."""
+    fs = _number(mapping, "static_friction", -1.0)
+    return DiskParameters(mapping["inertia"], mapping["viscous_damping"], mapping["coulomb_friction"],
+                          None if fs < 0.0 else fs)
+
+
+def control_from_mapping(mapping: dict, setpoint: float | None = None) -> ControlParameters:
+    """The controller of a parameter mapping (``sample_period``, ``kp``, ``setpoint``, ``max_effort``, ``kd``,
+    ``input_delay``, ``position_quantum``; missing extensions are the paper's loop)."""
+    return ControlParameters(mapping["sample_period"], mapping["kp"],
+                             _number(mapping, "setpoint", 0.0) if setpoint is None else setpoint,
+                             _number(mapping, "max_effort", math.inf), _number(mapping, "kd", 0.0),
+                             _number(mapping, "input_delay", 0.0), _number(mapping, "position_quantum", 0.0))

@@ -35,7 +35,7 @@ from sdfric_ros.core.parameters import ControlParameters, DiskParameters, Initia
 from sdfric_ros.core.simulator import SimulationResult, simulate
 
 __all__ = ["ANALYTIC_KEYS", "SIMULATION_KEYS", "finite_or_none", "velocity_amplitude", "analytic",
-           "PredictedEnvelope", "predicted_envelope", "simulated_envelope", "Margins", "margins", "RunSummary", "run_point",
+           "PredictedEnvelope", "predicted_envelope", "simulated_envelope", "MARGIN_KEYS", "Margins", "margins", "RunSummary", "run_point",
            "analyse_point"]
 
 ANALYTIC_KEYS = tuple(AnalyticRow.__annotations__)
@@ -212,6 +212,10 @@ def simulated_envelope(disk: DiskParameters, control: ControlParameters, first_a
         envelope = Envelope.GROWING
     return PredictedEnvelope(envelope, env.r if env.r is not None else math.nan,
                              env.c if env.c is not None else math.nan, env.q, delta, first)
+
+
+#: The keys of :class:`Margins`.
+MARGIN_KEYS = ("kp_over_kp_max", "kp_over_kp_cr", "df_stable", "kp_safe", "tau_safe", "envelope")
 
 
 class Margins(dict):

@@ -1,4 +1,4 @@
-"""``controller``: the sampled P controller u = clamp(-kp (x - setpoint), +-max_effort) as a ROS 2 node.
+"""``controller``: the sampled P/PD controller u = clamp(-kp (x - setpoint) - kd (x_j - x_{j-1})/tau) as a ROS 2 node.
 
 Subscribes ``/joint_states`` (picks ``joint_name`` from any multi-joint
 message), publishes ``std_msgs/Float64MultiArray`` ``data=[u]`` on
@@ -24,7 +24,9 @@ it cannot be lost in discovery (the plant re-sends the waiting state).
 
 Realtime mode: a wall-clock timer at tau samples the latest state; a state
 older than one period is used (a real drive holds too) but counted as stale and
-warned about -- never silently.
+warned about -- never silently.  Each realtime command names the stamp of the
+state it was computed from (its layout's one dimension, ``sample_stamp_ns=...``),
+so the plant measures the loop's delay (state sample -> torque at the disk).
 
 A managed (lifecycle) node, as ros2_control controllers are.  ``configure``
 validates the gains and builds the law; ``activate`` starts commanding;
@@ -50,10 +52,10 @@ from rclpy.lifecycle import LifecycleNodeMixin, LifecycleState, TransitionCallba
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from sdfric_ros.bags.cdr import JointReader, float64_array_encoder
+from sdfric_ros.bags.cdr import JointReader, float64_array_encoder, stamped_command_encoder
 from sdfric_ros.core.errors import ParameterError
 from sdfric_ros.core.parameters import ControlParameters
-from sdfric_ros.ros.logic import ControllerLogic, DropCounter, PeriodStats
+from sdfric_ros.ros.logic import ControllerLogic, DelayStats, DropCounter, PeriodStats
 from sdfric_ros.ros.node import OK, WARN, ParameterizedNode, diagnostic_array, startup_checks, status
 from sdfric_ros.ros.params import CONTROLLER
 from sdfric_ros.ros.runtime import RELIABLE, run
@@ -93,6 +95,8 @@ class ControllerNode(LifecycleNodeMixin, ParameterizedNode):
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE)
         self.create_subscription(JointState, "/joint_states", self._on_state, RELIABLE, raw=True)
         self._encode = float64_array_encoder(1)
+        self._encode_stamped = stamped_command_encoder()  # realtime: the plant measures the loop's delay from it
+        self.sample_ages = DelayStats()  # realtime: the age of the state a command is computed from
         self.joint_state_readers = 1
         self.create_timer(self.p("diagnostic_period"), self._publish_diagnostics, clock=self.steady)
         self.get_logger().info(f"controller for '{self.joint}' in {self.mode} mode, tau = {self.tau:g} s, "
@@ -170,16 +174,16 @@ class ControllerNode(LifecycleNodeMixin, ParameterizedNode):
 
     # -- commanding -----------------------------------------------------------------------------
     def _control(self) -> ControlParameters:
-        return ControlParameters(self.tau, self.p("kp"), self.p("setpoint"), self.p("max_effort"))
+        return ControlParameters(self.tau, self.p("kp"), self.p("setpoint"), self.p("max_effort"), self.p("kd"))
 
     def _on_parameters(self, params: list) -> None:
         if self.logic is not None:
             self.logic.control = self._control()
-        self.get_logger().info(f"kp = {self.p('kp'):g}, setpoint = {self.p('setpoint'):g}, "
+        self.get_logger().info(f"kp = {self.p('kp'):g}, kd = {self.p('kd'):g}, setpoint = {self.p('setpoint'):g}, "
                                f"max_effort = {self.p('max_effort'):g}")
 
-    def _send(self, u: float) -> None:
-        self.pub_cmd.publish(self._encode(u))
+    def _send(self, u: float, sample_stamp: int | None = None) -> None:
+        self.pub_cmd.publish(self._encode(u) if sample_stamp is None else self._encode_stamped(u, sample_stamp))
         self.published += 1
         self.wall.tick(time.monotonic())
 
@@ -214,11 +218,12 @@ class ControllerNode(LifecycleNodeMixin, ParameterizedNode):
             return
         stamp, x = self.latest
         age = (now - stamp) * 1e-9
+        self.sample_ages.add(age)
         if age > self.tau:
             self.stale += 1
             self.get_logger().warn(f"state is {age * 1e3:.3g} ms old (> tau = {self.tau * 1e3:g} ms): "
                                    "command from a stale sample", throttle_duration_sec=1.0)
-        self._send(self.logic.command(x))
+        self._send(self.logic.command(x), stamp)
 
     def _publish_diagnostics(self) -> None:
         s = self.stats.summary()
@@ -242,7 +247,7 @@ class ControllerNode(LifecycleNodeMixin, ParameterizedNode):
             level = max(level, WARN)
             message = ", ".join(problems) if message == "running" else message + "; " + ", ".join(problems)
         values = [*self.identity(), ("lifecycle_state", self.lifecycle_state), ("transitions", self.transitions),
-                  ("time_mode", self.mode), ("sample_period", self.tau), ("kp", self.p("kp")),
+                  ("time_mode", self.mode), ("sample_period", self.tau), ("kp", self.p("kp")), ("kd", self.p("kd")),
                   ("setpoint", self.p("setpoint")), ("max_effort", self.p("max_effort")),
                   ("commands", self.published), ("ticks", self.stats.ticks),
                   ("period_mean", s["period_mean"]), ("period_p99", s["period_p99"]), ("period_max", s["period_max"]),
@@ -252,6 +257,7 @@ class ControllerNode(LifecycleNodeMixin, ParameterizedNode):
                   ("ticks_without_state", self.no_state), ("states_before_plant_matched", self.no_reader),
                   ("states_while_inactive", self.inactive_states), ("off_grid_states", off_grid),
                   ("time_jumps_back", self.logic.time_jumps if self.logic is not None else 0),
+                  *(("sample_age_" + k.split("_", 1)[1], v) for k, v in self.sample_ages.summary().items()),
                   *self.drops.items()]
         self.pub_diag.publish(diagnostic_array(self, [status(f"controller: {self.joint}", self.joint, level, message,
                                                              values)]))

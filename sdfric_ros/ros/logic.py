@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter, deque
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -32,13 +33,16 @@ from sdfric_ros.bags.cdr import JointReading
 from sdfric_ros.core.contracts import DECIDED_ENVELOPES
 from sdfric_ros.core.envelope import EnvelopeEstimate, EnvelopeEstimator
 from sdfric_ros.core.identification import Identification, Identifier, with_envelope
-from sdfric_ros.core.parameters import ControlParameters, DiskParameters, InitialState
-from sdfric_ros.core.point_analysis import PredictedEnvelope, analytic, finite_or_none, margins, predicted_envelope
+from sdfric_ros.core.parameters import ControlParameters, DiskParameters, InitialState, delay_split
+from sdfric_ros.core.loop_limits import eq24_applies, kp_cr_method
+from sdfric_ros.core.loop_stability import loop_kp_max
+from sdfric_ros.core.point_analysis import (MARGIN_KEYS, PredictedEnvelope, analytic, finite_or_none, margins,
+                                            predicted_envelope)
 from sdfric_ros.core.run_report import flatten, identification_keys, run_keys
-from sdfric_ros.core.simulator import REVERSAL, STICK, propagate
+from sdfric_ros.core.simulator import REVERSAL, STICK, CommandPipeline, Encoder, advance_interval, propagate
 
 __all__ = ["DROP_KINDS", "Dropped", "pick_joint", "joint_values", "check_command", "DropCounter", "PlantModel", "stamp_ns",
-           "PeriodStats", "ControllerLogic", "Theory", "theory", "MonitorLogic"]
+           "PeriodStats", "ControllerLogic", "DelayStats", "Theory", "theory", "cheap_theory", "Background", "MonitorLogic"]
 
 DROP_KINDS = ("empty", "missing_joint", "length_mismatch", "non_finite", "malformed")
 
@@ -128,12 +132,16 @@ class DropCounter:
 # --- plant ---------------------------------------------------------------------------------------
 
 class PlantModel:
-    """The disk, integrated exactly with the held torque (never an ODE step).
+    """The disk, integrated exactly with the applied torque (never an ODE step), behind the drive's input delay
+    and its encoder.
 
-    Sim mode: :meth:`step` advances one sampling period with the command of the
-    current sample (exactly what :func:`~sdfric_ros.core.simulator.simulate` does,
-    so the lockstep loop reproduces it sample for sample).  Realtime mode:
-    :meth:`advance_to` integrates over any elapsed time with the held torque.
+    Sim mode: :meth:`step` takes the command of the current sample and advances one sampling period --
+    the command acts ``input_delay`` after the sample (:class:`~sdfric_ros.core.simulator.CommandPipeline`,
+    :func:`~sdfric_ros.core.simulator.advance_interval`: exactly what
+    :func:`~sdfric_ros.core.simulator.simulate` does, so the lockstep loop reproduces it sample for sample).
+    Realtime mode: :meth:`advance_to` integrates over any elapsed time with the held torque; :meth:`hold`
+    queues a command to act ``input_delay`` after it arrived.  :meth:`reading` is the position the encoder
+    reports (quantum, noise), :attr:`guard` the divergence guard (torque off beyond the limits).
 
     >>> from sdfric_ros.core.simulator import simulate
     >>> disk, ctrl, init = DiskParameters(7.58e-5, 1e-4, 1.05e-2), ControlParameters(2e-3, 0.5), InitialState(0.4)
@@ -144,49 +152,102 @@ class PlantModel:
     True
     """
 
-    def __init__(self, disk: DiskParameters, initial: InitialState, sample_period: float) -> None:
+    def __init__(self, disk: DiskParameters, initial: InitialState, sample_period: float, *,
+                 input_delay: float = 0.0, encoder: Encoder | None = None,
+                 position_limit: float = math.inf, velocity_limit: float = math.inf) -> None:
         self.disk = disk
         self.sample_period = float(sample_period)
+        self.input_delay = float(input_delay)
+        self.encoder = encoder or Encoder()
+        self.position_limit, self.velocity_limit = float(position_limit), float(velocity_limit)
+        self.pipeline = CommandPipeline(*delay_split(self.input_delay, self.sample_period))
+        self.queue: deque[tuple[float, float]] = deque()  # realtime: (time it acts [s], torque)
         self.j = 0
         self.t = 0.0
-        self.u = 0.0  # the torque held now
-        self.applied = 0.0  # the torque held over the interval that ended at t (JointState effort)
+        self.u = 0.0  # the torque acting now
+        self.applied = 0.0  # the torque acting at the end of the interval that ended at t (JointState effort)
         self.n_reversals = 0
         self.n_sticks = 0
+        self.guard: str | None = None  # why the divergence guard turned the torque off (None: not tripped)
         self.reset(initial)
 
     def reset(self, initial: InitialState) -> None:
-        """Back to the initial state (time goes on)."""
+        """Back to the initial state (time goes on): no command on its way, the guard cleared."""
         self.x = float(initial.position)
         self.v = float(initial.velocity)
+        self.pipeline.clear()
+        self.queue.clear()
+        self.u = 0.0
+        self.guard = None
+        self._reading: float | None = None
+
+    def reading(self) -> float:
+        """The encoder's position at the current instant (read once per instant: a re-sent state repeats it)."""
+        if self._reading is None:
+            self._reading = self.encoder.read(self.x)
+        return self._reading
+
+    def _count(self, kinds) -> None:
+        for kind in kinds:
+            if kind == REVERSAL:
+                self.n_reversals += 1
+            elif kind == STICK:
+                self.n_sticks += 1
+
+    def _check_guard(self) -> None:
+        if self.guard is None and not (abs(self.x) <= self.position_limit and abs(self.v) <= self.velocity_limit):
+            self.guard = (f"|x| = {abs(self.x):.3g} rad > position_limit = {self.position_limit:g}"
+                          if not abs(self.x) <= self.position_limit else
+                          f"|v| = {abs(self.v):.3g} rad/s > velocity_limit = {self.velocity_limit:g}")
 
     def _integrate(self, u: float, dt: float) -> None:
+        if self.guard is not None:
+            u = 0.0
         d = self.disk
         self.x, self.v, _, _, kind, _ = propagate(self.x, self.v, u, dt, d.inertia, d.viscous_damping,
-                                                  d.coulomb_friction)
-        if kind == REVERSAL:
-            self.n_reversals += 1
-        elif kind == STICK:
-            self.n_sticks += 1
+                                                  d.coulomb_friction, d.static_friction)
+        self._count((kind,))
+        self._check_guard()
 
     def step(self, u: float) -> None:
-        """Sim mode: hold ``u`` over [t_j, t_{j+1}) and move to sample j + 1 (t = (j + 1) tau)."""
-        self._integrate(u, self.sample_period)
-        self.u = self.applied = u
+        """Sim mode: the command ``u`` of sample j; integrate [t_j, t_{j+1}) and move to sample j + 1."""
+        before, after = self.pipeline.push(u)
+        offset = self.pipeline.offset
+        if self.guard is not None:
+            before = after = 0.0
+        self.x, self.v, events = advance_interval(self.x, self.v, before, after, offset, self.sample_period,
+                                                  self.disk)
+        self._count(kind for _, kind, _ in events)
+        self._check_guard()
+        self.u = self.applied = 0.0 if self.guard is not None else after
         self.j += 1
         self.t = self.j * self.sample_period
+        self._reading = None
 
     def advance_to(self, t: float) -> None:
-        """Realtime mode: integrate from the current time to ``t`` [s] with the held torque."""
+        """Realtime mode: integrate from the current time to ``t`` [s]; queued commands act at their times."""
+        while self.queue and self.queue[0][0] <= t:
+            t_act, u = self.queue.popleft()
+            if t_act > self.t:
+                self._integrate(self.u, t_act - self.t)
+                self.t = t_act
+            self.u = u
         dt = t - self.t
         if dt > 0.0:
             self._integrate(self.u, dt)
             self.t = t
-            self.applied = self.u
+        self.applied = 0.0 if self.guard is not None else self.u
+        self._reading = None
 
-    def hold(self, u: float) -> None:
-        """Realtime mode: a new torque from now on (call :meth:`advance_to` first)."""
-        self.u = u
+    def hold(self, u: float, arrived: float | None = None) -> float:
+        """Realtime mode: a new command that arrived at ``arrived`` [s] (default: now, :attr:`t`); it acts
+        ``input_delay`` later (call :meth:`advance_to` first).  Returns the time it acts."""
+        t_act = (self.t if arrived is None else arrived) + self.input_delay
+        if self.input_delay <= 0.0:
+            self.u = u
+        else:
+            self.queue.append((t_act, u))
+        return t_act
 
 
 def stamp_ns(t: float) -> int:
@@ -229,22 +290,28 @@ class PeriodStats:
 
 
 class ControllerLogic:
-    """The P law and the sim-mode rule "exactly one command per state sample".
+    """The P/PD law and the sim-mode rule "exactly one command per state sample".
 
     In sim mode the tick *is* the arrival of a new state sample: the plant
     publishes x(t_j) stamped t_j = j tau and waits, so a command is computed
     from each new stamp exactly once (a re-sent state with the same stamp gets
-    no second command), and never from an older state.
+    no second command), and never from an older state.  The derivative term uses the
+    previous sample's position (``x^_{-1} = x^_0``: none on the first sample, or after the plant
+    restarted).
     """
 
     def __init__(self, control: ControlParameters) -> None:
         self.control = control
         self.last_stamp: int | None = None
+        self.previous: float | None = None  # the position of the previous sample (PD)
         self.off_grid = 0
         self.time_jumps = 0
 
     def command(self, x: float) -> float:
-        return self.control.command(x)
+        """The command from the position ``x`` of a new sample (remembered for the next derivative)."""
+        u = self.control.command(x, self.previous)
+        self.previous = x
+        return u
 
     def sim_tick(self, stamp: int, x: float) -> float | None:
         """The command for the state sample stamped ``stamp`` [ns], or None if it was already served."""
@@ -254,12 +321,31 @@ class ControllerLogic:
                 return None
             if stamp < last:  # the plant restarted: a new run
                 self.time_jumps += 1
+                self.previous = None
             else:
                 step = (stamp - last) * 1e-9
                 if abs(step - self.control.sample_period) > 1e-6 * self.control.sample_period + 2e-9:
                     self.off_grid += 1
         self.last_stamp = stamp
         return self.command(x)
+
+
+class DelayStats:
+    """The loop's measured input delay: a command's application time minus its state sample's stamp [s]."""
+
+    def __init__(self, window: int = 20000) -> None:
+        self.delays: deque[float] = deque(maxlen=window)
+        self.count = 0
+
+    def add(self, delay: float) -> None:
+        self.delays.append(delay)
+        self.count += 1
+
+    def summary(self) -> dict[str, float | None]:
+        if not self.delays:
+            return {"delay_mean": None, "delay_p99": None, "delay_max": None}
+        a = np.fromiter(self.delays, dtype=float)
+        return {"delay_mean": float(a.mean()), "delay_p99": float(np.percentile(a, 99)), "delay_max": float(a.max())}
 
 
 # --- monitor -------------------------------------------------------------------------------------
@@ -282,6 +368,68 @@ def theory(disk: DiskParameters, control: ControlParameters, x0: float, velocity
                   predicted_envelope(disk, control, x0))
 
 
+def cheap_theory(disk: DiskParameters, control: ControlParameters) -> bool:
+    """Whether the theory is closed form (the paper's loop, quantum aside): else it simulates (about a second)."""
+    return eq24_applies(control, disk)
+
+
+class Background:
+    """Values computed on one worker thread, so that a node's executor never waits for a slow theory.
+
+    :meth:`get` returns the value for ``key`` once computed, None while it is being computed (the
+    first call submits ``compute``).  The most recent :data:`size` values are kept.
+
+    >>> bg = Background()
+    >>> bg.get(("k",), lambda: 42) is None or True, bg.wait(("k",))
+    (True, 42)
+    """
+
+    size = 16
+
+    def __init__(self) -> None:
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="theory")
+        self._values: dict = {}
+        self._pending: dict = {}
+
+    def get(self, key, compute):
+        """The value of ``key`` (a tuple whose first item names the kind), None while computing.  Submitting a
+        key cancels the not yet started ones of its kind: only the newest inputs are worth computing."""
+        if key in self._values:
+            return self._values[key]
+        future = self._pending.get(key)
+        if future is None:
+            for other, f in list(self._pending.items()):
+                if other[0] == key[0] and f.cancel():
+                    del self._pending[other]
+            self._pending[key] = self._pool.submit(compute)
+            return None
+        if not future.done():
+            return None
+        del self._pending[key]
+        if future.cancelled():
+            return None
+        error = future.exception()
+        value = error if error is not None else future.result()
+        self._values[key] = value
+        while len(self._values) > self.size:
+            self._values.pop(next(iter(self._values)))
+        return value
+
+    def wait(self, key, timeout: float | None = None):
+        """The value for ``key`` (already submitted), waiting for it."""
+        if key in self._pending:
+            self._pending[key].exception(timeout)
+        return self.get(key, lambda: None)
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=False, cancel_futures=True)
+
+
+def analytic_inputs_check(disk: DiskParameters, control: ControlParameters) -> None:
+    """What the extended theory refuses, raised now (not later on the worker): e.g. a delay of > 100 periods."""
+    loop_kp_max(disk, control.sample_period, control.kd, control.input_delay)
+
+
 class MonitorLogic:
     """Envelope estimation on header stamps (runs, noise, intervals), identification and margins, beside the
     theory for the current parameters -- the keys of ``sdfric analyze`` (:mod:`sdfric_ros.core.run_report`).
@@ -297,13 +445,35 @@ class MonitorLogic:
                  noise: float = -1.0) -> None:
         self.hysteresis, self.rest_time, self.noise = hysteresis, rest_time, noise
         self.on_grid = on_grid  # sim mode: stamps are j tau, so a skipped j is a lost sample
+        self.background = Background()
         self.set_parameters(disk, control, x0, velocity_amplitude)
         self.reset()
 
     def set_parameters(self, disk: DiskParameters, control: ControlParameters, x0: float,
                        velocity_amplitude: float) -> None:
+        """New theory inputs (validated: a ParameterError leaves the old ones).  The paper's loop is computed at
+        once; an extended loop's simulated theory on the background thread (:attr:`theory` None meanwhile)."""
+        if not cheap_theory(disk, control):
+            analytic_inputs_check(disk, control)
         self.disk, self.control, self.x0, self.velocity_amplitude = disk, control, x0, velocity_amplitude
-        self.theory = theory(disk, control, x0, velocity_amplitude)
+        if cheap_theory(disk, control):
+            self._theory = theory(disk, control, x0, velocity_amplitude)
+        else:
+            self._theory = None
+            self._slow(("theory", disk, control, x0, velocity_amplitude),
+                       lambda: theory(disk, control, x0, velocity_amplitude))
+
+    def _slow(self, key, compute):
+        """A slow value (None while computing); an exception in it is logged by the node as None."""
+        value = self.background.get(key, compute)
+        return None if isinstance(value, BaseException) else value
+
+    @property
+    def theory(self) -> Theory | None:
+        """The theory of the current inputs; None while an extended loop's is being computed."""
+        if self._theory is not None:
+            return self._theory
+        return self._slow(("theory", self.disk, self.control, self.x0, self.velocity_amplitude), lambda: None)
 
     def reset(self) -> None:
         self.estimator = EnvelopeEstimator(self.control.setpoint, self.hysteresis or None, self.rest_time,
@@ -366,17 +536,23 @@ class MonitorLogic:
         decided only for a confident class (``undecided`` never disagrees).
         """
         e = self.estimate()
-        th = self.theory.predicted
+        disk, control = self.disk, self.control
+        cheap = cheap_theory(disk, control)
+        full = self.theory
+        th = full.predicted if full is not None else None
         if e.amplitudes:
-            th = predicted_envelope(self.disk, self.control, e.amplitudes[0])
-        agree = (e.envelope == th.envelope) if e.envelope in DECIDED_ENVELOPES else None
+            first = e.amplitudes[0]
+            th = predicted_envelope(disk, control, first) if cheap else self._slow(
+                ("envelope", disk, control, float(f"{first:.4g}")), lambda: predicted_envelope(disk, control, first))
+        agree = (e.envelope == th.envelope) if th is not None and e.envelope in DECIDED_ENVELOPES else None
         kp = self.control.kp
         ident = self.identification(e)
         identified = identification_keys(ident)
-        disk = self.disk
         if ident.identified and ident.inertia > 0 and (ident.viscous_damping or 0) >= 0 \
                 and (ident.coulomb_friction or 0) >= 0:
-            disk = DiskParameters(ident.inertia, ident.viscous_damping, ident.coulomb_friction)
+            fs = self.disk.static_friction if self.disk.has_stiction else None
+            disk = DiskParameters(ident.inertia, ident.viscous_damping, ident.coulomb_friction,
+                                  fs if fs is not None and fs >= ident.coulomb_friction else None)
         first = e.amplitudes[0] if e.amplitudes else self.x0
         out = {
             **run_keys(e, kp, self.t0),
@@ -384,14 +560,21 @@ class MonitorLogic:
             "t_last": None if self.last_stamp is None or self.t0 is None else (self.last_stamp - self.t0) * 1e-9,
             "last_position": self.last_x, "last_command": self.last_command, "n_commands": self.n_commands,
             "repeated_stamps": self.out_of_order, "samples_missed": self.samples_missed if self.on_grid else None,
-            "theory_envelope": th.envelope, "theory_r": finite_or_none(th.r), "theory_c": finite_or_none(th.c),
-            "theory_delta": finite_or_none(th.delta),
+            "theory_envelope": th.envelope if th is not None else None,
+            "theory_r": finite_or_none(th.r) if th is not None else None,
+            "theory_c": finite_or_none(th.c) if th is not None else None,
+            "theory_delta": finite_or_none(th.delta) if th is not None else None,
+            "theory_pending": full is None,
         }
         for key in ("theta", "p", "sigma", "rho", "vartheta", "region", "frictionless_stable", "df_stable",
-                    "coulomb_stable", "x0_cr", "kp_cr"):
-            out[f"theory_{key}"] = self.theory.keys[key]
+                    "coulomb_stable", "x0_cr", "kp_cr", "kp_max", "kp_passivity", "rest_band"):
+            out[f"theory_{key}"] = full.keys[key] if full is not None else None
+        out["theory_kp_cr_method"] = kp_cr_method(control, self.disk)
         out.update(flatten("identified", identified))
         out["margins_disk"] = "identified" if disk is not self.disk else "configured"
-        out.update(flatten("margins", dict(margins(disk, self.control, first, self.velocity_amplitude))))
+        va = self.velocity_amplitude
+        found = margins(disk, control, first, va) if cheap_theory(disk, control) else self._slow(
+            ("margins", disk, control, float(f"{abs(first):.4g}"), va), lambda: margins(disk, control, first, va))
+        out.update(flatten("margins", dict(found) if found is not None else {k: None for k in MARGIN_KEYS}))
         out["agree"] = agree
         return out, agree

@@ -15,8 +15,11 @@ x0_cr, the predicted envelope) and ``agree``.  The theory uses
 ``initial_position - setpoint`` as the initial amplitude.  Changing kp,
 setpoint or the disk at run time recomputes the theory; a new setpoint starts a
 new run.  The theory follows the controller named by ``controller_node`` (its
-kp, setpoint and sample_period, read from its diagnostics); the monitor's own
-values are the fallback (a real driver with another controller).  The
+kp, kd, setpoint and sample_period, read from its diagnostics); the monitor's own
+values are the fallback (a real driver with another controller).  The disk's static friction, the input
+delay and the encoder quantum are the monitor's parameters (the same params file as the plant's); in
+realtime mode the theory uses the loop delay the plant measured (``plant_node``'s ``delay_mean``) and says
+so (``theory_delay``, ``theory_delay_source``).  The
 estimator is the one of ``sdfric analyze`` (runs, noise and encoder step,
 rest, 95 % intervals; :mod:`sdfric_ros.core.envelope`), with the identification
 of m, b, fC and the margins (:mod:`sdfric_ros.core.run_report` keys).
@@ -40,14 +43,18 @@ from std_msgs.msg import Float64MultiArray
 
 from sdfric_ros.bags.cdr import JointReader
 from sdfric_ros.core.diagnostics import LOOP_PARAMETERS, SETTING_KEYS, TEXT_PARAMETERS, from_text
-from sdfric_ros.core.parameters import ControlParameters, DiskParameters
+from sdfric_ros.core.errors import InputError
+from sdfric_ros.core.parameters import ControlParameters, DiskParameters, disk_from_mapping
 from sdfric_ros.ros.logic import DropCounter, MonitorLogic
 from sdfric_ros.ros.node import ERROR, OK, WARN, ParameterizedNode, diagnostic_array, startup_checks, status
 from sdfric_ros.ros.params import MONITOR
 from sdfric_ros.ros.recorder import BagRecorder
 from sdfric_ros.ros.runtime import RELIABLE, RELIABLE_ALL, run
 
-__all__ = ["MonitorNode", "main"]
+__all__ = ["MonitorNode", "MAX_THEORY_DELAY", "main"]
+
+#: A measured delay beyond this many sample periods is not used by the theory.
+MAX_THEORY_DELAY = 10
 
 
 class MonitorNode(ParameterizedNode):
@@ -60,14 +67,17 @@ class MonitorNode(ParameterizedNode):
         self._reader = JointReader(self.joint)
         self.mode = self.p("time_mode")
         self.controller_node = self.p("controller_node").strip()
-        self.followed: dict[str, float] = {}  # kp, setpoint, sample_period from the controller's diagnostics
+        self.plant_node = self.p("plant_node").strip() if self.mode == "realtime" else ""
+        self.followed: dict[str, float] = {}  # kp, kd, setpoint, sample_period from the controller's diagnostics
+        self.measured_delay: float | None = None  # realtime: the plant's measured loop delay (mean) [s]
+        self.delay_refused = False  # the last measured delay was too large for a loop's
         self.logic = MonitorLogic(*self._theory_inputs(), hysteresis=self.p("hysteresis"),
                                   rest_time=self.p("rest_time"), on_grid=self.mode == "sim", noise=self.p("noise"))
         self.drops = DropCounter()
         self.command_drops = DropCounter()
         self.add_post_set_parameters_callback(self._on_parameters)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE)
-        if self.controller_node:  # the theory follows the controller's gains (a real driver's may not publish)
+        if self.controller_node or self.plant_node:  # the theory follows the controller's gains, the plant's delay
             self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, RELIABLE)
         self.create_subscription(JointState, "/joint_states", self._on_state, RELIABLE_ALL, raw=True)
         # the applied torque comes with each state (JointState effort: the plant's, ros2_control's); only for a
@@ -76,8 +86,9 @@ class MonitorNode(ParameterizedNode):
         self.recorder = BagRecorder.from_parameters(self)  # None unless record:=true
         self.joint_state_readers = 1 + int(self.recorder is not None and self.recorder.subscribed("/joint_states"))
         self.create_timer(self.p("diagnostic_period"), self._publish_diagnostics, clock=self.steady)
+        th = self.logic.theory
         self.get_logger().info(f"monitor for '{self.joint}' ({self.mode} mode); theory: "
-                               f"{self.logic.theory.envelope} envelope")
+                               + (f"{th.envelope} envelope" if th is not None else "being computed (simulated)"))
 
     def command_readers(self) -> tuple[int, int]:
         """The recorder's command subscription (if it records them): it must be matched before sample 0."""
@@ -87,24 +98,37 @@ class MonitorNode(ParameterizedNode):
         return 1, int(self.recorder.matched_publishers(topic) > 0)
 
     def _control_value(self, name: str) -> float:
-        """The controller's value of ``kp``/``setpoint``/``sample_period`` once it reported one, else ours."""
+        """The controller's value of ``kp``/``kd``/``setpoint``/``sample_period`` once it reported one, else ours."""
         return self.followed.get(name, self.p(name))
 
+    def theory_delay(self) -> tuple[float, str]:
+        """The input delay of the theory and where it comes from: the plant's measurement (realtime) or the
+        ``input_delay`` parameter."""
+        if self.measured_delay is not None:
+            return self.measured_delay, "measured"
+        return self.p("input_delay"), "configured"
+
     def _theory_inputs(self) -> tuple[DiskParameters, ControlParameters, float, float]:
-        disk = DiskParameters(self.p("inertia"), self.p("viscous_damping"), self.p("coulomb_friction"))
+        disk = disk_from_mapping({name: self.p(name) for name in
+                                  ("inertia", "viscous_damping", "coulomb_friction", "static_friction")})
         setpoint = self._control_value("setpoint")
         control = ControlParameters(self._control_value("sample_period"), self._control_value("kp"), setpoint,
-                                    self.p("max_effort"))
+                                    self.p("max_effort"), self._control_value("kd"), self.theory_delay()[0],
+                                    self.p("position_quantum"))
         return disk, control, self.p("initial_position") - setpoint, self.p("velocity_amplitude")
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
-        """The followed controller's kp, setpoint and sample_period (its status carries ``node`` = its name)."""
+        """The followed controller's kp, kd, setpoint and sample_period and (realtime) the plant's measured delay
+        (a status carries ``node`` = its publisher's name)."""
         for st in msg.status:
             values = {kv.key: kv.value for kv in st.values}
-            if values.get("node") != self.controller_node:
+            node = values.get("node")
+            if node and node == self.plant_node:
+                self._on_plant_delay(from_text(values.get("delay_mean", ""), tolerant=True))
+            if not node or node != self.controller_node:
                 continue
             found = {}
-            for name in ("kp", "setpoint", "sample_period"):
+            for name in ("kp", "kd", "setpoint", "sample_period"):
                 value = from_text(values.get(name, ""), tolerant=True)
                 if value is not None:
                     found[name] = value
@@ -112,9 +136,39 @@ class MonitorNode(ParameterizedNode):
                 self.followed.update(found)
                 self._on_parameters([])
 
+    def _on_plant_delay(self, delay: float | None) -> None:
+        """A new measured delay: the theory is recomputed when it moved by more than 20 % (or 20 us).
+
+        A delay beyond :data:`MAX_THEORY_DELAY` sample periods is not a loop's (a stalled controller, states
+        from another source): the theory keeps the configured delay and the status says so.
+        """
+        if delay is None or delay < 0.0:
+            return
+        tau = self._control_value("sample_period")
+        if delay > MAX_THEORY_DELAY * tau:
+            if self.measured_delay is not None or not self.delay_refused:
+                self.get_logger().warn(f"measured loop delay {delay * 1e3:.3g} ms is more than {MAX_THEORY_DELAY} "
+                                       f"sample periods: the theory keeps input_delay = {self.p('input_delay'):g} s",
+                                       throttle_duration_sec=5.0)
+            self.delay_refused = True
+            if self.measured_delay is not None:
+                self.measured_delay = None
+                self._on_parameters([])
+            return
+        self.delay_refused = False
+        old = self.measured_delay
+        if old is None or abs(delay - old) > max(0.2 * old, 2e-5):
+            self.measured_delay = float(f"{delay:.2g}")
+            self.get_logger().info(f"theory uses the measured loop delay {self.measured_delay * 1e3:.3g} ms")
+            self._on_parameters([])
+
     def _on_parameters(self, params: list) -> None:
         old_setpoint = self.logic.control.setpoint
-        self.logic.set_parameters(*self._theory_inputs())
+        try:
+            self.logic.set_parameters(*self._theory_inputs())
+        except InputError as exc:  # e.g. a followed value the theory refuses: keep the last theory, say why
+            self.get_logger().error(f"theory not updated: {exc}", throttle_duration_sec=5.0)
+            return
         if self.logic.control.setpoint != old_setpoint:  # a new setpoint: a new run about it
             self.logic.estimator.setpoint = self.logic.control.setpoint
             self.logic.new_run()
@@ -141,7 +195,7 @@ class MonitorNode(ParameterizedNode):
     def _publish_diagnostics(self) -> DiagnosticArray:
         values, agree = self.logic.report()
         env = values["envelope"]
-        th = values["theory_envelope"]
+        th = values["theory_envelope"] or "pending (being simulated)"
         if values["n_samples"] == 0:
             level, message = WARN, f"no state of '{self.joint}' yet"
         elif env == "undecided":
@@ -170,8 +224,11 @@ class MonitorNode(ParameterizedNode):
                 message += f"; recording failed: {rec['bag_error']}"
         # the parameters the theory used, so a recorded bag carries them (sdfric analyze reads these)
         params = [*((name, self.p(name)) for name in TEXT_PARAMETERS),
-                  *((name, self._control_value(name) if name in ("kp", "setpoint", "sample_period")
+                  *((name, self._control_value(name) if name in ("kp", "kd", "setpoint", "sample_period")
+                     else self.theory_delay()[0] if name == "input_delay"
                      else self.p(SETTING_KEYS.get(name, name))) for name in LOOP_PARAMETERS)]
+        delay, source = self.theory_delay()
+        values["theory_delay"], values["theory_delay_source"] = delay, source
         items = [*self.identity(), ("joint", self.joint), *params, *values.items(), *self.drops.items(),
                  *self.command_drops.items("dropped_command"),
                  *(self.recorder.status().items() if self.recorder is not None else ())]
@@ -180,6 +237,7 @@ class MonitorNode(ParameterizedNode):
         return msg
 
     def close(self) -> None:
+        self.logic.background.close()
         msg = self._publish_diagnostics()
         if self.recorder is not None:
             self.recorder.record("/diagnostics", msg)  # the spin loop has ended: write it ourselves

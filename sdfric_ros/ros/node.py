@@ -19,7 +19,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from sdfric_ros.bags.cdr import JointReader, decode_float64_array, decode_joint_state
+from sdfric_ros.bags.cdr import JointReader, decode_command, decode_joint_state
 from sdfric_ros.core.config import read_ros_params_file
 from sdfric_ros.core.diagnostics import to_text
 from sdfric_ros.core.errors import InputError, UsageError
@@ -75,8 +75,22 @@ class ParameterizedNode(Node):
                 self.declare_parameter(spec.name, spec.default, descriptor(spec))
             except Exception as exc:  # the range check of rclpy itself: same message as ours
                 raise StartupError(f"parameter {spec.name}: {exc}; allowed {spec.allowed()}") from None
+        reason = self._cross_check({})
+        if reason is not None:
+            raise StartupError(f"parameter {reason}")
         self.add_on_set_parameters_callback(self._check_parameters)
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
+
+    def _cross_check(self, changes: dict) -> str | None:
+        """A rule between two parameters: static_friction (unless -1) >= coulomb_friction."""
+        if "static_friction" not in self._specs or "coulomb_friction" not in self._specs:
+            return None
+        fs = changes.get("static_friction", self.p("static_friction"))
+        fc = changes.get("coulomb_friction", self.p("coulomb_friction"))
+        if isinstance(fs, float) and isinstance(fc, float) and fs >= 0.0 and fs < fc:
+            return (f"static_friction = {fs:g} is below coulomb_friction = {fc:g}: allowed static_friction >= "
+                    "coulomb_friction, or -1 (equal to it)")
+        return None
 
     def close(self) -> None:
         """Called once before the node is destroyed (override to publish a last status)."""
@@ -118,12 +132,18 @@ class ParameterizedNode(Node):
     def command_value(self, data: bytes, drops: DropCounter) -> float | None:
         """The torque of a serialized Float64MultiArray command, or None: the message is counted and warned
         about."""
+        command = self.stamped_command(data, drops)
+        return None if command is None else command[0]
+
+    def stamped_command(self, data: bytes, drops: DropCounter) -> tuple[float, int | None] | None:
+        """``(torque, state sample stamp [ns] or None)`` of a serialized command (see
+        :data:`~sdfric_ros.bags.cdr.SAMPLE_STAMP_LABEL`), or None: counted and warned about."""
         try:
             try:
-                values = decode_float64_array(data)
+                values, stamp = decode_command(data)
             except ValueError as exc:
                 raise Dropped("malformed", str(exc)) from None
-            return check_command(values)
+            return check_command(values), stamp
         except Dropped as exc:
             drops.add(exc.kind)
             self.get_logger().warn(f"dropped command: {exc}", throttle_duration_sec=1.0)
@@ -139,6 +159,9 @@ class ParameterizedNode(Node):
             reason = validate(spec, param.value)
             if reason is not None:
                 return SetParametersResult(successful=False, reason=reason)
+        reason = self._cross_check({p.name: p.value for p in params})
+        if reason is not None:
+            return SetParametersResult(successful=False, reason=reason)
         return SetParametersResult(successful=True)
 
     def apply_sim_time(self) -> None:

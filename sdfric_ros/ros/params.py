@@ -87,9 +87,16 @@ _ALL = [
     _f("coulomb_friction", 1.05e-2, "Coulomb friction torque fC [N m]"),
     _f("initial_position", 0.4, "initial angle x0 [rad] (also the start after ~/reset)"),
     _f("initial_velocity", 0.0, "initial angular velocity v0 [rad/s]"),
+    Spec("static_friction", float, -1.0, "static (breakaway) friction fS [N m]: at zero velocity the disk sticks "
+         "while |u| <= fS (-1: equal to coulomb_friction; else >= coulomb_friction)", -1.0, 1e3),
+    _f("input_delay", 0.0, "the drive's input delay d [s]: a command acts d after its sample (sim: exactly at "
+       "t_j + d; realtime: d after it arrived, on top of the loop's own delay)", read_only=True),
+    _f("position_quantum", 0.0, "encoder step q [rad]: the position published is q floor(x/q + 1/2) (0: exact)",
+       read_only=True),
     # the controller
     _f("sample_period", 2e-3, "sampling period tau [s] (sim mode: the lockstep step)", read_only=True),
     _f("kp", 0.5, "proportional gain kp [N m/rad]"),
+    _f("kd", 0.0, "derivative gain kd [N m s/rad]: u = -kp (x - x_d) - kd (x_j - x_{j-1}) / tau (0: the P law)"),
     _f("setpoint", 0.0, "desired angle x_d [rad]"),
     _f("max_effort", math.inf, "torque clamp |u| <= max_effort [N m] (.inf: none)"),
     # common
@@ -116,6 +123,16 @@ _ALL = [
          "wait_for_nodes (a recorder, a test's collector)", low=0, high=100, read_only=True),
     _f("clock_period", 0.1, "sim mode: publish /clock when this much simulated time passed [s] (0: every sample)",
        0.0, 60.0, read_only=True),
+    _f("position_noise", 0.0, "Gaussian noise std [rad] added to the published position before quantization "
+       "(emulates a real encoder; 0: none)", read_only=True),
+    Spec("noise_seed", int, 0, "seed of position_noise (the same sequence as sdfric simulate's)", low=0,
+         high=2**31 - 1, read_only=True),
+    _f("position_limit", 1e6, "divergence guard: |x| beyond this [rad] turns the torque off (ERROR) until "
+       "~/reset", 0.0, math.inf, low_open=True, allow_inf=True),
+    _f("velocity_limit", 1e6, "divergence guard: |v| beyond this [rad/s] turns the torque off (ERROR) until "
+       "~/reset", 0.0, math.inf, low_open=True, allow_inf=True),
+    Spec("plant_node", str, "/plant", "the plant whose measured loop delay the theory uses in realtime mode (its "
+         "diagnostics); empty: the configured input_delay", read_only=True, empty_ok=True),
     _f("resend_period", 0.05, "sim mode: re-publish the waiting state after this long without a command [s]",
        0.0, 60.0, low_open=True, read_only=True),
     # monitor only
@@ -152,14 +169,15 @@ SPECS: dict[str, Spec] = {s.name: s for s in _ALL}
 RECORDER = ("bag_dir", "record_topics", "compression", "chunk_size", "flush_period", "max_bag_size",
             "max_bag_duration", "max_cache_size")
 RECORDING = ("record", *RECORDER)
-PLANT = ("inertia", "viscous_damping", "coulomb_friction", "initial_position", "initial_velocity",
-         "joint_name", "time_mode", "sample_period", "publish_period", "command_timeout", "sim_duration",
+PLANT = ("inertia", "viscous_damping", "coulomb_friction", "static_friction", "initial_position", "initial_velocity",
+         "joint_name", "time_mode", "sample_period", "input_delay", "position_quantum", "position_noise", "noise_seed",
+         "position_limit", "velocity_limit", "publish_period", "command_timeout", "sim_duration",
          "wait_for_nodes", "min_subscribers", "clock_period", "resend_period", "diagnostic_period")
-CONTROLLER = ("joint_name", "time_mode", "sample_period", "kp", "setpoint", "max_effort", "diagnostic_period",
+CONTROLLER = ("joint_name", "time_mode", "sample_period", "kp", "kd", "setpoint", "max_effort", "diagnostic_period",
               "autostart")
-MONITOR = ("joint_name", "time_mode", "inertia", "viscous_damping", "coulomb_friction", "initial_position",
-           "sample_period", "kp", "setpoint", "max_effort", "velocity_amplitude", "hysteresis", "noise", "rest_time",
-           "controller_node",
+MONITOR = ("joint_name", "time_mode", "inertia", "viscous_damping", "coulomb_friction", "static_friction",
+           "initial_position", "sample_period", "kp", "kd", "setpoint", "max_effort", "input_delay", "position_quantum",
+           "velocity_amplitude", "hysteresis", "noise", "rest_time", "controller_node", "plant_node",
            "diagnostic_period", *RECORDING)
 
 
@@ -175,6 +193,9 @@ def validate(spec: Spec, value: object) -> str | None:
             check_double(spec.name, value, Limit(spec.low, spec.high, spec.low_open, spec.allow_inf))
         except ParameterError as exc:
             return str(exc)
+        if spec.name == "static_friction" and -1.0 < value < 0.0:
+            return (f"static_friction = {value:g} is out of range: allowed -1 (equal to coulomb_friction) or "
+                    "static_friction >= coulomb_friction")
         return None
     if spec.kind is int:
         if isinstance(value, bool) or not isinstance(value, int):

@@ -57,8 +57,9 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from sdfric_ros.bags.cdr import joint_state_encoder
-from sdfric_ros.core.parameters import DiskParameters, InitialState
-from sdfric_ros.ros.logic import DropCounter, PlantModel, stamp_ns
+from sdfric_ros.core.parameters import DiskParameters, InitialState, disk_from_mapping
+from sdfric_ros.core.simulator import Encoder
+from sdfric_ros.ros.logic import DelayStats, DropCounter, PlantModel, stamp_ns
 from sdfric_ros.ros.node import ERROR, OK, WARN, ParameterizedNode, diagnostic_array, startup_checks, status
 from sdfric_ros.ros.params import PLANT, node_names
 from sdfric_ros.ros.runtime import RELIABLE, run
@@ -75,7 +76,12 @@ class PlantNode(ParameterizedNode):
         self.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, False)])
         self.joint = self.p("joint_name")
         self.tau = self.p("sample_period")
-        self.model = PlantModel(self._disk(), self._initial(), self.tau)
+        self.model = PlantModel(self._disk(), self._initial(), self.tau, input_delay=self.p("input_delay"),
+                                encoder=Encoder(self.p("position_quantum"), self.p("position_noise"),
+                                                self.p("noise_seed")),
+                                position_limit=self.p("position_limit"), velocity_limit=self.p("velocity_limit"))
+        self.delays = DelayStats()  # realtime: application time - the command's state stamp
+        self._guard_logged = False
         self.drops = DropCounter()
         self.n_commands = 0
         self.reset_pending = False
@@ -95,7 +101,8 @@ class PlantNode(ParameterizedNode):
 
     # -- parameters --------------------------------------------------------------------------
     def _disk(self) -> DiskParameters:
-        return DiskParameters(self.p("inertia"), self.p("viscous_damping"), self.p("coulomb_friction"))
+        return disk_from_mapping({name: self.p(name) for name in
+                                  ("inertia", "viscous_damping", "coulomb_friction", "static_friction")})
 
     def _initial(self) -> InitialState:
         return InitialState(self.p("initial_position"), self.p("initial_velocity"))
@@ -103,11 +110,16 @@ class PlantNode(ParameterizedNode):
     def _on_parameters(self, params: list) -> None:
         self.mode.before_disk_change()
         self.model.disk = self._disk()  # values validated by the on-set callback
+        self.model.position_limit, self.model.velocity_limit = self.p("position_limit"), self.p("velocity_limit")
 
     # -- shared by both modes ----------------------------------------------------------------------
     def publish_state(self, stamp_ns: int) -> None:
         m = self.model
-        self.pub_state.publish(self._encode(stamp_ns, (m.x,), (m.v,), (0.0 if self.timed_out else m.applied,)))
+        if m.guard is not None and not self._guard_logged:
+            self._guard_logged = True
+            self.get_logger().error(f"divergence guard: {m.guard}: torque off until ~/reset")
+        self.pub_state.publish(self._encode(stamp_ns, (m.reading(),), (m.v,),
+                                            (0.0 if self.timed_out else m.applied,)))
         self.mode.last_publish = time.monotonic_ns()
 
     def idle_seconds(self) -> float:
@@ -124,13 +136,14 @@ class PlantNode(ParameterizedNode):
         self.reset_pending = False
         self.resets += 1
         self.model.reset(self._initial())
+        self._guard_logged = False
 
     def _on_command(self, data: bytes) -> None:
-        u = self.command_value(data, self.drops)
-        if u is None:
+        command = self.stamped_command(data, self.drops)
+        if command is None:
             return
         self.n_commands += 1
-        self.mode.command(u)
+        self.mode.command(*command)
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         self.reset_pending = True
@@ -141,7 +154,9 @@ class PlantNode(ParameterizedNode):
 
     def _publish_diagnostics(self) -> None:
         m = self.model
-        if self.timed_out:
+        if m.guard is not None:
+            level, message = ERROR, f"divergence guard: {m.guard}: torque off until ~/reset"
+        elif self.timed_out:
             level, message = ERROR, "watchdog: no command, torque 0" + self.mode.timeout_note
         else:
             level, message = self.mode.status()
@@ -152,7 +167,11 @@ class PlantNode(ParameterizedNode):
                   ("velocity", m.v), ("torque", 0.0 if self.timed_out else m.u),
                   ("watchdog", "timeout" if self.timed_out else "ok"), ("commands", self.n_commands),
                   *self.mode.counters(), ("resets", self.resets), ("reversals", m.n_reversals),
-                  ("sticks", m.n_sticks), *self.mode.progress(), *self.drops.items()]
+                  ("sticks", m.n_sticks), ("input_delay", m.input_delay),
+                  ("static_friction", m.disk.static_friction), ("position_quantum", m.encoder.quantum),
+                  ("position_noise", m.encoder.noise), ("guard", m.guard or "ok"),
+                  *self.delays.summary().items(), ("delay_samples", self.delays.count),
+                  *self.mode.progress(), *self.drops.items()]
         self.pub_diag.publish(diagnostic_array(self, [status(f"plant: {self.joint}", self.joint, level, message,
                                                              values)]))
 
@@ -266,7 +285,7 @@ class Lockstep:
             self._t_start = now
             self._publish()
 
-    def command(self, u: float) -> None:
+    def command(self, u: float, sample_stamp: int | None = None) -> None:
         node, m = self.node, self.node.model
         if not self.waiting:
             self.unexpected_commands += 1
@@ -343,10 +362,14 @@ class Realtime:
             node.apply_reset()
         node.publish_state(self.t_origin + stamp_ns(m.t))
 
-    def command(self, u: float) -> None:
-        self.node.model.advance_to(self._now())
-        self.node.model.hold(u)
-        self.node.command_arrived()
+    def command(self, u: float, sample_stamp: int | None = None) -> None:
+        node, m = self.node, self.node.model
+        now = self._now()
+        m.advance_to(now)
+        t_act = m.hold(u, now)
+        if sample_stamp is not None:  # the loop's delay: the state sample -> this torque acting at the disk
+            node.delays.add((self.t_origin + stamp_ns(t_act) - sample_stamp) * 1e-9)
+        node.command_arrived()
 
     def status(self) -> tuple[bytes, str]:
         if not self.node.n_commands:
