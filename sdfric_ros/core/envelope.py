@@ -525,7 +525,9 @@ class EnvelopeEstimator:
         quantum = self.lattice.quantum()
         warnings: list[str] = []
         setpoint = self.setpoint
-        estimated = _data_centre(extrema)
+        # the centre from the reversals alone (a rest point anywhere in the stick band is no extremum of the
+        # oscillation: with a wide band and few half-cycles it would pull the centre off)
+        estimated = _data_centre(list(run.extrema))
         if estimated is not None and extrema:
             first = abs(extrema[0][1] - estimated)
             if abs(estimated - self.setpoint) > max(SETPOINT_TOLERANCE * first, 3.0 * (self._h or 0.0)):
@@ -622,8 +624,9 @@ def _from_fit(fit: MapFit, common: dict, exact: bool = False) -> EnvelopeEstimat
 
 
 def _data_centre(extrema: list[tuple[float, float]]) -> float | None:
-    """The median of (e_k + 2 e_{k+1} + e_{k+2}) / 4: the centre of the oscillation (Coulomb offsets cancel)."""
-    if len(extrema) < 3:
+    """The median of (e_k + 2 e_{k+1} + e_{k+2}) / 4: the centre of the oscillation (Coulomb offsets cancel);
+    None below four reversals (one triple is no evidence against a setpoint)."""
+    if len(extrema) < 4:
         return None
     e = np.array([x for _, x in extrema])
     return float(np.median((e[:-2] + 2.0 * e[1:-1] + e[2:]) / 4.0))
