@@ -72,7 +72,8 @@ def dimensionless_curves(theta: np.ndarray, sigma_over_x0: float | None = None) 
     return out
 
 
-def dimensional_curves(config: Config, tau: np.ndarray) -> dict[str, np.ndarray]:
+def dimensional_curves(config: Config, tau: np.ndarray, simulated: dict[str, np.ndarray] | None = None
+                       ) -> dict[str, np.ndarray]:
     """Fig. 4 boundaries [N m/rad] of the config's disk and loop at the sampling periods ``tau`` [s].
 
     Columns: ``tau_s``; ``kp_frictionless_Nm_per_rad`` (:func:`stability.kp_max`, viscous damping only;
@@ -82,7 +83,8 @@ def dimensional_curves(config: Config, tau: np.ndarray) -> dict[str, np.ndarray]
     (:func:`stability.kp_critical` for the config's |x0 - x_d|, NaN where none).  Where Eq. 24 does not
     carry over (delay, kd, fS > fC) that column is NaN and ``kp_cr_simulated_Nm_per_rad`` holds the
     simulated limit (:func:`~sdfric_ros.core.loop_limits.simulated_kp_critical` at up to
-    :data:`SIMULATED_LIMIT_POINTS` periods, interpolated linearly between them).
+    :data:`SIMULATED_LIMIT_POINTS` periods, interpolated linearly between them; interpolated from
+    ``simulated``, curves computed before, when given).
     """
     tau = np.asarray(tau, dtype=float)
     disk = config.disk
@@ -104,7 +106,11 @@ def dimensional_curves(config: Config, tau: np.ndarray) -> dict[str, np.ndarray]
                                               for t in tau.tolist()])
     else:
         out["kp_eq24_Nm_per_rad"] = np.full(tau.shape, math.nan)
-        out["kp_cr_simulated_Nm_per_rad"] = simulated_limit_curve(config, tau)
+        if simulated is not None and "kp_cr_simulated_Nm_per_rad" in simulated:  # reuse: interpolate
+            out["kp_cr_simulated_Nm_per_rad"] = np.interp(tau, simulated["tau_s"], simulated["kp_cr_simulated_Nm_per_rad"],
+                                                          left=math.nan, right=math.nan)
+        else:
+            out["kp_cr_simulated_Nm_per_rad"] = simulated_limit_curve(config, tau)
     return out
 
 

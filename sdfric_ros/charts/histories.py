@@ -15,6 +15,7 @@ from matplotlib.figure import Figure
 
 from sdfric_ros.charts.figure import BLUE, GREEN, RED, new_figure
 from sdfric_ros.core import stability
+from sdfric_ros.core.loop_limits import rest_band
 from sdfric_ros.core.config import Config, Point
 from sdfric_ros.core.contracts import Outcome
 from sdfric_ros.core.envelope import EnvelopeEstimate, estimate_envelope
@@ -50,7 +51,7 @@ def history(config: Config, point: Point, *, duration: float | None = None) -> H
     if v_amp:
         eff_run = simulate(stability.effective_disk(config.disk, v_amp), control, config.initial, duration)
         eff_env = estimate_envelope(eff_run.t, eff_run.x, setpoint=config.setpoint, noise=0.0)
-    delta = config.disk.coulomb_friction / point.kp if point.kp > 0 else math.inf
+    delta = rest_band(config.disk, control)  # fC/kp, or fS/kp + q/2 with static friction and an encoder
     return History(point, run, eff_run, env, eff_env, v_amp, delta)
 
 
@@ -69,6 +70,21 @@ def _dense(run: SimulationResult, n: int = 4000) -> tuple[np.ndarray, np.ndarray
     step = min(run.control.sample_period / 2.0, t_end / n) if t_end > 0 else 1.0
     t = np.arange(0.0, t_end + step / 2, step)
     return t, run.dense(t)[0]
+
+
+def _model(run: SimulationResult) -> str:
+    """What the exact run includes: Coulomb friction and the loop's extensions."""
+    parts = ["Coulomb friction"]
+    if run.disk.has_stiction:
+        parts.append(f"static friction fS = {run.disk.static_friction * 1e3:.3g} mN m")
+    c = run.control
+    if c.kd:
+        parts.append(f"kd = {c.kd:.3g} N m s/rad")
+    if c.input_delay:
+        parts.append(f"delay {c.input_delay * 1e3:.3g} ms")
+    if c.position_quantum:
+        parts.append(f"encoder q = {c.position_quantum * 1e3:.3g} mrad")
+    return ", ".join(parts)
 
 
 def _describe(run: SimulationResult, env: EnvelopeEstimate) -> str:
@@ -102,7 +118,9 @@ def draw_history(ax, h: History, config: Config) -> None:
     """One Fig. 5/6 panel: nonlinear (blue) and effective-damping (green) angle, stick band, fitted envelope."""
     xd = config.setpoint
     if math.isfinite(h.delta):
-        ax.axhspan(xd - h.delta, xd + h.delta, color="0.85", lw=0, label=f"stick band ±Δ = ±{h.delta * 1e3:.3g} mrad")
+        disk, control = h.nonlinear.disk, h.nonlinear.control
+        name = "rest band ±(fS/kp + q/2)" if disk.has_stiction or control.position_quantum else "stick band ±Δ"
+        ax.axhspan(xd - h.delta, xd + h.delta, color="0.85", lw=0, label=f"{name} = ±{h.delta * 1e3:.3g} mrad")
     if h.effective is not None:
         t, x = _dense(h.effective)
         b_eff = h.effective.disk.viscous_damping
@@ -110,7 +128,11 @@ def draw_history(ax, h: History, config: Config) -> None:
                 label=f"effective viscous damping b = {b_eff * 1e3:.4g} mN m s: "
                       f"{_describe(h.effective, h.effective_envelope)}")
     t, x = _dense(h.nonlinear)
-    ax.plot(t, x, color=BLUE, lw=1.0, label=f"Coulomb friction (exact): {_describe(h.nonlinear, h.envelope)}")
+    ax.plot(t, x, color=BLUE, lw=1.0, label=f"{_model(h.nonlinear)} (exact): {_describe(h.nonlinear, h.envelope)}")
+    if h.nonlinear.measured is not None:  # what the controller saw: the encoder's counts
+        q = h.nonlinear.control.position_quantum
+        ax.step(h.nonlinear.t, h.nonlinear.measured, where="post", color="k", lw=0.6, alpha=0.7,
+                label=f"position the controller sees (q = {q * 1e3:.3g} mrad)")
     draw_envelope(ax, h.nonlinear.t, h.nonlinear.x, h.envelope, xd)
     # a growing run would squash everything else: the axis follows the effective model and x0
     x0 = abs(float(h.nonlinear.x[0]) - xd)

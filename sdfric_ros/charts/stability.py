@@ -253,7 +253,7 @@ def chart_simulated(config: Config, *, grid: int = 200, duration: float = 3.0, t
     chart = Chart(KINDS[3], fig, curves)
     chart.data.update(tau=tau, kp=kp, outcome=outcome, duration=duration, counts=counts)
     chart.notes.append(", ".join(f"{v} {k}" for k, v in counts.items()) + f" of {grid * grid} cells")
-    limits = dimensional_curves(config, tau)
+    limits = dimensional_curves(config, tau, simulated=curves)
     for key, label in (("kp_eq24_Nm_per_rad", "Eq. 24"), ("kp_cr_simulated_Nm_per_rad", "simulated kp_cr"),
                        ("kp_describing_function_Nm_per_rad",
                                                           "describing function"),

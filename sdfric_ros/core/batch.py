@@ -46,7 +46,8 @@ from sdfric_ros.core.exponential import phi1_array, phi2_array
 from sdfric_ros.core.parameters import check_real
 from sdfric_ros.core.simulator import DIVERGED
 
-__all__ = ["REST", "GROWING", "UNDECIDED", "BATCH_OUTCOMES", "MAX_CELL_SAMPLES", "BatchResult", "slip", "time_to_zero_velocity",
+__all__ = ["REST", "GROWING", "UNDECIDED", "BATCH_OUTCOMES", "MAX_CELL_SAMPLES", "BatchResult", "coefficients", "slip",
+           "time_to_zero_velocity",
            "propagate_batch", "n_samples_for", "simulate_batch"]
 
 #: Outcome codes of :attr:`BatchResult.outcome` (:attr:`Outcome.code`).
@@ -104,8 +105,15 @@ def _sign(a: np.ndarray) -> np.ndarray:
     return np.where(a > 0.0, 1.0, -1.0)
 
 
-def slip(x: np.ndarray, v: np.ndarray, force: np.ndarray, dt: np.ndarray, m: np.ndarray, b: np.ndarray
-         ) -> tuple[np.ndarray, np.ndarray]:
+def coefficients(dt: np.ndarray, m: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(phi1(z), phi2(z), e^{-z})`` with ``z = b dt / m``: what :func:`slip` needs for an interval ``dt``
+    (constant per cell for a whole sampling interval, so the simulator computes them once)."""
+    z = b * dt / m
+    return phi1_array(z), phi2_array(z), np.exp(-z)
+
+
+def slip(x: np.ndarray, v: np.ndarray, force: np.ndarray, dt: np.ndarray, m: np.ndarray, b: np.ndarray,
+         coef: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """State after ``dt`` of slip under the constant net force ``force = u - fC s`` (closed form, elementwise).
 
     Exponential relaxation where b > 0, parabolic motion where b = 0 (one expression for both).
@@ -114,6 +122,8 @@ def slip(x: np.ndarray, v: np.ndarray, force: np.ndarray, dt: np.ndarray, m: np.
     ----------
     x, v, force, dt, m, b : ndarray
         Angle [rad], velocity [rad/s], net force [N m], interval [s], inertia, damping per cell.
+    coef : tuple of ndarray, optional
+        :func:`coefficients` of ``dt`` computed before (the same numbers, not recomputed).
 
     Returns
     -------
@@ -128,10 +138,9 @@ def slip(x: np.ndarray, v: np.ndarray, force: np.ndarray, dt: np.ndarray, m: np.
     (0.375, 0.5)
     """
     # the scalar simulator's cancellation-free form (sdfric_ros.core.exponential)
-    z = b * dt / m
-    e1 = phi1_array(z)
+    e1, e2, decay = coefficients(dt, m, b) if coef is None else coef
     a = force / m
-    return x + (v * e1 + a * dt * phi2_array(z)) * dt, v * np.exp(-z) + a * dt * e1
+    return x + (v * e1 + a * dt * e2) * dt, v * decay + a * dt * e1
 
 
 def time_to_zero_velocity(v: np.ndarray, force: np.ndarray, m: np.ndarray, b: np.ndarray,
@@ -162,7 +171,7 @@ def time_to_zero_velocity(v: np.ndarray, force: np.ndarray, m: np.ndarray, b: np
 
 def propagate_batch(x: np.ndarray, v: np.ndarray, u: np.ndarray, dt: np.ndarray, m: np.ndarray,
                     b: np.ndarray, fc: np.ndarray, viscous: np.ndarray | bool | None = None,
-                    fs: np.ndarray | None = None
+                    fs: np.ndarray | None = None, coef: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Advance every cell exactly by its ``dt`` with its torque ``u`` held (the vectorised :func:`propagate`).
 
@@ -174,6 +183,8 @@ def propagate_batch(x: np.ndarray, v: np.ndarray, u: np.ndarray, dt: np.ndarray,
         b > 0 per cell (computed when None).
     fs : ndarray, optional
         Static friction per cell (None: fc): at zero velocity a cell sticks while ``|u| <= fs``.
+    coef : tuple of ndarray, optional
+        :func:`coefficients` of ``dt`` per cell, computed before.
 
     Returns
     -------
@@ -201,7 +212,7 @@ def propagate_batch(x: np.ndarray, v: np.ndarray, u: np.ndarray, dt: np.ndarray,
     force = u - fc * s
     t_zero = time_to_zero_velocity(v, force, m, b, viscous)
     crosses = t_zero < dt
-    x_new, v_new = slip(x, v, force, dt, m, b)
+    x_new, v_new = slip(x, v, force, dt, m, b, coef)
     x_new = np.where(stuck, x, x_new)
     v_new = np.where(stuck, 0.0, v_new)
     event = np.zeros(x.shape, dtype=np.int8)
@@ -299,8 +310,8 @@ def simulate_batch(inertia: ArrayLike, viscous_damping: ArrayLike, coulomb_frict
         if cells.pd:
             if j > 0:  # x^_{-1} = x^_0: no derivative term at the first sample
                 u = u - col["kd"] * (seen - col["prev"]) / col["tau"]
-            col["moved"] = seen != col["prev"] if j > 0 else np.zeros(cells.size, bool)
-            col["prev"] = seen
+            col["moved"][:] = (seen != col["prev"]) if j > 0 else 0.0
+            col["prev"][:] = seen
         if clamp:
             u = np.clip(u, -col["umax"], col["umax"])
         if cells.delayed:
@@ -405,24 +416,38 @@ class _ActiveCells:
         first = np.where(v == 0.0, np.abs(x - xd), np.nan)  # the first half-cycle amplitude, if known
         self.index = np.arange(x.size)
         self.x, self.v = x.copy(), v.copy()
-        self.col = {key: columns[key].copy() for key in ("m", "b", "fc", "tau", "kp", "xd", "umax", "fs", "kd", "q")}
-        self.col.update(n=n_total, first=first, amp=first.copy(), tz=np.zeros(x.size),
-                        rev=np.zeros(x.size, dtype=np.int64))
         self.stiction = bool(np.any(columns["fs"] != columns["fc"]))
         self.pd = bool(np.any(columns["kd"] != 0.0))
         self.quantized = bool(np.any(columns["q"] != 0.0))
         self.delayed = bool(np.any(columns["delay"] > 0.0))
+        floats = {key: columns[key] for key in ("m", "b", "fc", "tau", "kp", "xd", "umax", "fs")}
+        floats.update(first=first, amp=first.copy(), tz=np.zeros(x.size))
+        ints = {"n": n_total, "rev": np.zeros(x.size, dtype=np.int64)}
         if self.pd:
-            self.col.update(prev=np.zeros(x.size), moved=np.zeros(x.size, bool))
+            floats.update(kd=columns["kd"], prev=np.zeros(x.size), moved=np.zeros(x.size))
+        if self.quantized:
+            floats["q"] = columns["q"]
         self.hist = np.zeros((x.size, 0))
         if self.delayed:
             tau, delay = columns["tau"], columns["delay"]
             whole = np.floor(delay / tau + 1e-9)
             offset = delay - whole * tau
             offset = np.where(offset <= 1e-9 * tau, 0.0, offset)
-            self.col.update(nd=whole.astype(np.int64), offset=offset)
+            floats["offset"] = offset
+            ints["nd"] = whole.astype(np.int64)
             self.hist = np.zeros((x.size, int(whole.max()) + 2))
+            for name, dt in (("off", offset), ("rest", tau - offset)):
+                for key, value in zip(("e1", "e2", "ex"), coefficients(dt, columns["m"], columns["b"])):
+                    floats[f"{key}_{name}"] = value
+        else:  # one interval of tau per step: its coefficients once
+            for key, value in zip(("e1", "e2", "ex"), coefficients(columns["tau"], columns["m"], columns["b"])):
+                floats[f"{key}_tau"] = value
+        self.col = {k: np.array(a, dtype=float) for k, a in floats.items()}  # own copies, updated in place
+        self.col.update({k: np.array(a, dtype=np.int64) for k, a in ints.items()})
         self.viscous = self._viscous()
+
+    def coef(self, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self.col[f"e1_{name}"], self.col[f"e2_{name}"], self.col[f"ex_{name}"]
 
     @property
     def size(self) -> int:
@@ -443,18 +468,18 @@ class _ActiveCells:
     def torques(self, j: int) -> tuple[np.ndarray, np.ndarray]:
         """The delayed torques of interval j: ``c_{j-n-1}`` before ``t_j + offset``, ``c_{j-n}`` after."""
         width = self.hist.shape[1]
-        rows = np.arange(self.size)
         nd = self.col["nd"]
-        before = np.where(j - nd - 1 >= 0, self.hist[rows, (j - nd - 1) % width], 0.0)
-        after = np.where(j - nd >= 0, self.hist[rows, (j - nd) % width], 0.0)
-        return before, after
+        base = np.arange(0, self.size * width, width)  # the start of each cell's row in the flat ring
+        flat = self.hist.ravel()
+        # before the first command acts these are columns not written yet: the ring's initial zeros (width > nd + 1)
+        return flat.take(base + (j - nd - 1) % width), flat.take(base + (j - nd) % width)
 
-    def settled(self, j: int) -> np.ndarray:
-        """Every command still to act within +-fS (per cell)."""
+    def settled(self, j: int, rows: np.ndarray) -> np.ndarray:
+        """Every command still to act within +-fS (for the cells ``rows``)."""
         width = self.hist.shape[1]
         age = (j - np.arange(width)) % width  # how many samples ago each column was written
-        acting = age[None, :] <= (self.col["nd"] + (self.col["offset"] > 0.0))[:, None]
-        return np.all((np.abs(self.hist) <= self.col["fs"][:, None]) | ~acting, axis=1)
+        acting = age[None, :] <= (self.col["nd"][rows] + (self.col["offset"][rows] > 0.0))[:, None]
+        return np.all((np.abs(self.hist[rows]) <= self.col["fs"][rows, None]) | ~acting, axis=1)
 
 
 def _finish_at_sample(cells: _ActiveCells, out: _Results, u: np.ndarray, j: int) -> np.ndarray:
@@ -462,9 +487,10 @@ def _finish_at_sample(cells: _ActiveCells, out: _Results, u: np.ndarray, j: int)
     returns their u removed."""
     rest = (cells.v == 0.0) & (np.abs(u) <= cells.col["fs"])
     if cells.pd:
-        rest &= ~cells.col["moved"]
-    if cells.delayed:
-        rest &= cells.settled(j)
+        rest &= cells.col["moved"] == 0.0
+    if cells.delayed and rest.any():
+        candidates = np.flatnonzero(rest)
+        rest[candidates] = cells.settled(j, candidates)
     finished = rest | (j >= cells.col["n"] - 1)
     if not finished.any():
         return u
@@ -486,15 +512,15 @@ def _step(cells: _ActiveCells, out: _Results, u: np.ndarray, j: int, growth_fact
     fs = col["fs"] if cells.stiction else None
     if not cells.delayed:
         cells.x, cells.v, event, t_ev, x_ev = propagate_batch(cells.x, cells.v, u, col["tau"], col["m"], col["b"],
-                                                              col["fc"], cells.viscous, fs)
+                                                              col["fc"], cells.viscous, fs, cells.coef("tau"))
         segments = [(event, t_ev, x_ev)]
     else:
         before, after = cells.torques(j)
         offset = col["offset"]
         x1, v1, ev1, t1, xe1 = propagate_batch(cells.x, cells.v, before, offset, col["m"], col["b"], col["fc"],
-                                               cells.viscous, fs)
+                                               cells.viscous, fs, cells.coef("off"))
         cells.x, cells.v, ev2, t2, xe2 = propagate_batch(x1, v1, after, col["tau"] - offset, col["m"], col["b"],
-                                                         col["fc"], cells.viscous, fs)
+                                                         col["fc"], cells.viscous, fs, cells.coef("rest"))
         segments = [(ev1, t1, xe1), (ev2, t2 + offset, xe2)]
     diverged = ~((np.abs(cells.x) <= DIVERGED) & (np.abs(cells.v) <= DIVERGED))  # NaN included
     if diverged.any():  # as the scalar simulator: growing, integration stops before the values overflow

@@ -418,9 +418,18 @@ def simulate(disk: DiskParameters, control: ControlParameters, initial: InitialS
                 events.append(Event(t_j, start, x0))
             if kind is not None:
                 events.append(Event(t_j + t_ev, kind, x_event))
-        else:
-            x, v, inside = advance_interval(x, v, u_before, u_after, offset, tau, disk)
-            events.extend(Event(t_j + t_ev, kind, x_event) for t_ev, kind, x_event in inside)
+        else:  # advance_interval, inlined: two pieces, the command switching at t_j + offset
+            x, v, start, t_ev, kind, x_event = propagate(x, v, u_before, offset, m, b, fc, fs)
+            if start is not None:
+                events.append(Event(t_j, start, x0))
+            if kind is not None:
+                events.append(Event(t_j + t_ev, kind, x_event))
+            x1 = x
+            x, v, start, t_ev, kind, x_event = propagate(x, v, u_after, tau - offset, m, b, fc, fs)
+            if start is not None:
+                events.append(Event(t_j + offset, start, x1))
+            if kind is not None:
+                events.append(Event(t_j + offset + t_ev, kind, x_event))
         if not abs(x) <= DIVERGED or not abs(v) <= DIVERGED:  # also NaN: the run has left the physics
             n = j + 1
             t = np.arange(n, dtype=float) * tau
