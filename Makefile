@@ -38,6 +38,7 @@ bench: $(STAMP)
 	$(VENV)/bin/sdfric bench sim --markdown BENCHMARKS.md
 	$(VENV)/bin/sdfric bench chart --markdown BENCHMARKS.md
 	$(VENV)/bin/sdfric bench bag --repeat 2 --markdown BENCHMARKS.md
+	$(VENV)/bin/sdfric bench extensions --markdown BENCHMARKS.md
 	$(VENV)/bin/sdfric bench estimator --markdown BENCHMARKS.md
 
 # the ROS suites (about 25 minutes: signals under load, a 1,000,000-sample soak, 10 minutes realtime)
@@ -53,6 +54,9 @@ figures: $(STAMP)
 	$(VENV)/bin/sdfric report --out $(OUT)/report
 	@mkdir -p docs/figures
 	cp $(OUT)/report/*.png docs/figures/
+	$(VENV)/bin/sdfric chart --kind delay --out docs/figures/chart_delay.png
+	$(VENV)/bin/sdfric simulate --point A --fs 2.1e-2 --duration 2 --plot docs/figures/history_static_friction.png
+	$(VENV)/bin/sdfric simulate --point A --quantum 1.2272e-2 --duration 2 --plot docs/figures/history_quantum.png
 
 clean:
 	rm -rf $(VENV) build install log $(OUT) *.egg-info

@@ -8,6 +8,7 @@
 ``soak``   1,000,000 lockstep samples: memory and rate of the three nodes
 ``realtime``  10 minutes in realtime at tau = 1 ms
 ``disk``   the recorder at 10x the loop's rate onto a throttled disk
+``extensions``  delay, PD, static friction, quantum: exact vs solve_ivp, the chart with all vs none
 ``estimator``  accuracy of class, r, fC, t_rest and of the identified m, b, fC against noise and encoders
 """
 
@@ -28,6 +29,8 @@ SUITES: dict[str, tuple[str, str, str]] = {
     "soak": ("soak", "bench_soak", "Soak: 1,000,000 lockstep samples (`sdfric bench soak`)"),
     "realtime": ("realtime", "bench_realtime", "Realtime: 10 minutes at tau = 1 ms (`sdfric bench realtime`)"),
     "disk": ("disk", "bench_disk", "Recorder onto a throttled disk (`sdfric bench disk`)"),
+    "extensions": ("extensions", "bench_extensions", "Loop extensions: exact vs solve_ivp, chart with all vs none "
+                   "(`sdfric bench extensions`)"),
     "estimator": ("estimator", "bench_estimator", "Envelope estimator and identification on drive-like data "
                   "(`sdfric bench estimator`)"),
 }
