@@ -299,5 +299,6 @@ def test_delay_chart_curves_shrink_with_the_delay_and_match_eq24_without_it() ->
     sim0, eq24 = c["kp_cr_delta_0_Nm_per_rad"], c["kp_eq24_Nm_per_rad"]
     ok = np.isfinite(sim0)
     assert ok.sum() == 3
-    assert np.allclose(sim0[ok], eq24[ok], rtol=5e-3)  # the simulated limit is a lower bound within the tolerance
+    # a lower bound: the chart's 0.4 % tolerance, and runs near the limit still moving after 3 s count as not at rest
+    assert np.allclose(sim0[ok], eq24[ok], rtol=1e-2) and np.all(sim0[ok] <= eq24[ok] * 1.001)
     assert np.all(c["kp_cr_delta_1_Nm_per_rad"][ok] < sim0[ok])

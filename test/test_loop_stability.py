@@ -238,7 +238,7 @@ def test_a_200_point_curve_is_fast():
     (lambda: ls.loop_p_max(1e-3, delay_ratio=math.inf), "delay_ratio"),
     (lambda: ls.loop_p_max(-1.0), "theta"),
     (lambda: ls.small_theta_kp_max(TABLE1, 1e-3, kd=-1.0), "kd"),
-    (lambda: ls.loop_kp_max(TABLE1, 1e-7, input_delay=1.0), "delay_ratio"),
+    (lambda: ls.loop_kp_max(TABLE1, 1e-7, input_delay=1.0), "input_delay"),
 ])
 def test_bad_input_names_the_parameter(call, name):
     with pytest.raises(ParameterError) as info:

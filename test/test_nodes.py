@@ -282,10 +282,10 @@ def test_signal_stops_each_node_within_one_second(domain, tmp_path, sig):
 def test_watchdog_degrades_and_resumes_when_the_controller_is_killed_realtime(domain, tmp_path):
     collector = harness.Collector(domain)
     env = harness.ros_env(domain)
-    over = {"time_mode": "realtime", "command_timeout": 0.1}
-    plant = harness.start("plant", harness.node_command("plant", [CONFIG / "sdfric.yaml"], over), env, tmp_path)
-    ctrl = harness.start("controller", harness.node_command("controller", [CONFIG / "sdfric.yaml"], over), env,
-                         tmp_path)
+    over = {"command_timeout": 0.1}
+    params = [CONFIG / "realtime_A.yaml"]  # point A itself grows in realtime mode (its loop delay)
+    plant = harness.start("plant", harness.node_command("plant", params, over), env, tmp_path)
+    ctrl = harness.start("controller", harness.node_command("controller", params, over), env, tmp_path)
     try:
         assert collector.spin_until(lambda: (_status(collector, "plant:").get("commands") or 0) > 50, 60)
         assert _status(collector, "plant:")["watchdog"] == "ok"
@@ -296,8 +296,7 @@ def test_watchdog_degrades_and_resumes_when_the_controller_is_killed_realtime(do
         n = len(collector.samples.effort)
         assert collector.spin_until(lambda: len(collector.samples.effort) > n + 20, 30)
         assert all(e == 0.0 for e in collector.samples.effort[n + 5:])  # the drive applies no torque
-        ctrl = harness.start("controller", harness.node_command("controller", [CONFIG / "sdfric.yaml"], over), env,
-                             tmp_path)
+        ctrl = harness.start("controller", harness.node_command("controller", params, over), env, tmp_path)
         assert collector.spin_until(lambda: _status(collector, "plant:").get("watchdog") == "ok", 60)
         m = len(collector.samples.effort)
         assert collector.spin_until(lambda: len(collector.samples.effort) > m + 20, 30)

@@ -13,6 +13,7 @@ import numpy as np
 
 from sdfric_ros.bench.common import best_time, machine_line
 from sdfric_ros.charts.curves import default_ranges, simulate_grid
+from sdfric_ros.charts.stability import chart_simulated
 from sdfric_ros.core.config import load_config
 from sdfric_ros.core.parameters import ControlParameters, DiskParameters, InitialState
 from sdfric_ros.core.reference import ode_interval, simulate_ode
@@ -75,6 +76,8 @@ def bench_extensions(repeat: int, *, duration: float = 5.0, grid: int = 200, cha
                              kp_range=(kp_hi / grid, kp_hi))
     t_plain, (_, _, out_plain) = best_time(lambda: chart(config), repeat)
     t_ext, (_, _, out_ext) = best_time(lambda: chart(extended), repeat)
+    whole_plain, _ = best_time(lambda: chart_simulated(config, grid=grid, duration=chart_duration), 1)
+    whole_ext, _ = best_time(lambda: chart_simulated(extended, grid=grid, duration=chart_duration), 1)
     lines = [
         f"Machine: {machine_line()}. Table 1 disk at point A (tau = 2 ms, kp = 0.5 N m/rad), {duration:g} s from "
         f"x0 = 0.4 rad; both simulators stop once the disk sticks for ever; exact: best of {repeat}; solve_ivp: "
@@ -105,4 +108,15 @@ def bench_extensions(repeat: int, *, duration: float = 5.0, grid: int = 200, cha
     for name, t, out in (("plain (the paper's)", t_plain, out_plain), ("all four extensions", t_ext, out_ext)):
         counts = " / ".join(str(int(np.sum(out == k))) for k in (0, 1, 2))
         lines.append(f"| {name} | {t:.2f} | {t / t_plain:.2f}x | {counts} |")
+    lines += [
+        "",
+        f"The whole chart (`chart_simulated`: the batch work, the limit curves, the drawing; once each): plain "
+        f"{whole_plain:.2f} s, all four extensions {whole_ext:.2f} s ({whole_ext / whole_plain:.2f}x) -- the extended "
+        "chart also computes its Coulomb-extended limit by simulation (Eq. 24 does not carry over) and the "
+        "frictionless limit from the augmented map's eigenvalues at every period.",
+        "",
+        "With a delay every sampling interval is two closed-form pieces (the command switches inside it) and the "
+        "delay slows the decay, so more intervals are integrated; the numpy kernel's per-interval cost doubles "
+        "with it. The 2x target for the chart is not met by this kernel.",
+    ]
     return "\n".join(lines)

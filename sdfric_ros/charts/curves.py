@@ -95,11 +95,11 @@ def dimensional_curves(config: Config, tau: np.ndarray, simulated: dict[str, np.
         frictionless = disk.with_damping(disk.viscous_damping, 0.0)
         kp_f = np.array([stability.kp_max(frictionless, t)[0] for t in tau.tolist()])
         kp_df = np.array([stability.kp_df_max(disk, t, v_amp)[0] if v_amp else math.nan for t in tau.tolist()])
-    else:
-        kp_f = np.array([loop_kp_max(disk, t, probe.kd, probe.input_delay) for t in tau.tolist()])
+    else:  # the augmented map's limit: smooth in tau, computed at a few periods, interpolated in log-log
+        kp_f = _smooth_limit(lambda t: loop_kp_max(disk, t, probe.kd, probe.input_delay), tau)
         effective = stability.effective_disk(disk, v_amp) if v_amp else None
-        kp_df = np.array([loop_kp_max(effective, t, probe.kd, probe.input_delay) if v_amp else math.nan
-                          for t in tau.tolist()])
+        kp_df = (_smooth_limit(lambda t: loop_kp_max(effective, t, probe.kd, probe.input_delay), tau) if v_amp
+                 else np.full(tau.shape, math.nan))
     out = {"tau_s": tau, "kp_frictionless_Nm_per_rad": kp_f, "kp_describing_function_Nm_per_rad": kp_df}
     if eq24_applies(probe, disk):
         out["kp_eq24_Nm_per_rad"] = np.array([_none_to_nan(stability.kp_critical(disk, t, x0)) if x0 > 0 else math.nan
@@ -114,12 +114,35 @@ def dimensional_curves(config: Config, tau: np.ndarray, simulated: dict[str, np.
     return out
 
 
+#: A frictionless limit of the delayed loop is computed at this many periods at most (then interpolated in
+#: log-log: kp_max ~ 1/tau, the interpolation error is below 1e-4 relative on the charts' ranges).
+LIMIT_POINTS = 64
+
+
+def _smooth_limit(limit: Callable[[float], float], tau: np.ndarray) -> np.ndarray:
+    """``limit(tau)`` at up to :data:`LIMIT_POINTS` log-spaced periods, interpolated in log-log elsewhere."""
+    if tau.size <= LIMIT_POINTS or not np.all(tau > 0):
+        return np.array([limit(t) for t in tau.tolist()])
+    coarse = np.geomspace(float(tau.min()), float(tau.max()), LIMIT_POINTS)
+    values = np.array([limit(t) for t in coarse.tolist()])
+    ok = np.isfinite(values) & (values > 0)
+    if ok.sum() < 2:
+        return np.array([limit(t) for t in tau.tolist()])
+    return np.exp(np.interp(np.log(tau), np.log(coarse[ok]), np.log(values[ok])))
+
+
 #: The simulated kp_cr curve is computed at this many sampling periods at most (then interpolated).
-SIMULATED_LIMIT_POINTS = 24
+SIMULATED_LIMIT_POINTS = 12
 
 
-def simulated_limit_curve(config: Config, tau: np.ndarray, duration: float | None = None) -> np.ndarray:
-    """The simulated Coulomb-extended limit kp_cr(tau) of the config's loop from its |x0 - x_d| [N m/rad]."""
+#: The simulated limit curves' relative tolerance (0.4 %: a line width on a chart; two rounds of 64 gains).
+CURVE_RTOL = 4e-3
+
+
+def simulated_limit_curve(config: Config, tau: np.ndarray, duration: float | None = None,
+                          kp_top: float | None = None) -> np.ndarray:
+    """The simulated Coulomb-extended limit kp_cr(tau) of the config's loop from its |x0 - x_d| [N m/rad]
+    (to :data:`CURVE_RTOL`; NaN where every gain up to ``kp_top`` rests)."""
     tau = np.asarray(tau, dtype=float)
     x0 = abs(config.initial.position - config.setpoint)
     if x0 == 0.0 or tau.size == 0:
@@ -129,7 +152,7 @@ def simulated_limit_curve(config: Config, tau: np.ndarray, duration: float | Non
                                                                            SIMULATED_LIMIT_POINTS)
     control = config.control(Point("curve", float(coarse[0]), 1.0))
     values = simulated_kp_critical(config.disk, control, x0, duration=duration or config.duration,
-                                   sample_periods=coarse)
+                                   sample_periods=coarse, rtol=CURVE_RTOL, kp_top=kp_top, scan=64)
     if coarse is tau:
         return values
     return np.interp(tau, coarse, values, left=math.nan, right=math.nan)
@@ -157,7 +180,8 @@ def delay_curves(config: Config, tau: np.ndarray, delay_ratios: Sequence[float] 
         column = np.full(tau.shape, math.nan)
         if x0 > 0:  # the delay is delta tau: each period its own delay
             column[picks] = simulated_kp_critical(disk, base, x0, duration=duration or config.duration,
-                                                  sample_periods=tau[picks], delay_ratio=ratio)
+                                                  sample_periods=tau[picks], delay_ratio=ratio, rtol=CURVE_RTOL,
+                                                  scan=64)
         out[f"kp_cr_delta_{label}_Nm_per_rad"] = column
     if eq24_applies(replace(base, input_delay=0.0), disk) and x0 > 0:
         out["kp_eq24_Nm_per_rad"] = np.array([_none_to_nan(stability.kp_critical(disk, t, x0))

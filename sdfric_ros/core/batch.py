@@ -210,17 +210,21 @@ def propagate_batch(x: np.ndarray, v: np.ndarray, u: np.ndarray, dt: np.ndarray,
     stuck = at_rest & (np.abs(u) <= fs)
     s = np.where(at_rest, _sign(u), _sign(v))
     force = u - fc * s
-    t_zero = time_to_zero_velocity(v, force, m, b, viscous)
-    crosses = t_zero < dt
     x_new, v_new = slip(x, v, force, dt, m, b, coef)
+    # the velocity is monotonic within a slip phase: only a cell whose free end velocity is not clearly on the
+    # side it started can reach zero inside; the exact zero time (the scalar simulator's test) only for those
+    candidates = np.flatnonzero(~at_rest & ~(v_new * s > 1e-9 * np.abs(v)))
+    t_zero = time_to_zero_velocity(v[candidates], force[candidates], m[candidates], b[candidates],
+                                   viscous if isinstance(viscous, bool) else viscous[candidates])
+    crosses = t_zero < np.broadcast_to(dt, x.shape)[candidates]
     x_new = np.where(stuck, x, x_new)
     v_new = np.where(stuck, 0.0, v_new)
     event = np.zeros(x.shape, dtype=np.int8)
     t_event = np.full(x.shape, np.nan)
     x_event = np.full(x.shape, np.nan)
-    idx = np.flatnonzero(crosses)
+    idx = candidates[crosses]
     if idx.size:
-        mi, bi, fci, ui, tz = m[idx], b[idx], fc[idx], u[idx], t_zero[idx]
+        mi, bi, fci, ui, tz = m[idx], b[idx], fc[idx], u[idx], t_zero[crosses]
         xz, _ = slip(x[idx], v[idx], force[idx], tz, mi, bi)
         sticks = np.abs(ui) <= fs[idx]
         s2 = _sign(ui)

@@ -84,7 +84,8 @@ def simulated_coulomb_stable(disk: DiskParameters, control: ControlParameters, x
 
 def simulated_kp_critical(disk: DiskParameters, control: ControlParameters, x0: float,
                           duration: float = 5.0, sample_periods: np.ndarray | None = None,
-                          delay_ratio: float | None = None) -> np.ndarray | float | None:
+                          delay_ratio: float | None = None, rtol: float = KP_CR_RTOL,
+                          kp_top: float | None = None, scan: int = _SCAN) -> np.ndarray | float | None:
     """The largest kp at rest from ``x0`` before the first gain that is not (per sampling period).
 
     Parameters
@@ -99,6 +100,9 @@ def simulated_kp_critical(disk: DiskParameters, control: ControlParameters, x0: 
         Compute for these periods at once (default: ``control.sample_period``, returns a float).
     delay_ratio : float, optional
         The delay as a fraction of each period (d = delay_ratio tau) instead of ``control.input_delay``.
+    rtol, kp_top, scan : float, float, int
+        The relative tolerance; the largest gain of interest (a chart's top: NaN where every gain up to it
+        rests); gains per scan (a chart: 64 and rtol 4e-3 take two rounds).
 
     Returns
     -------
@@ -107,7 +111,8 @@ def simulated_kp_critical(disk: DiskParameters, control: ControlParameters, x0: 
         (1e-3 kp_max) does not come to rest, or every gain up to 1e6 does.
     """
     single = sample_periods is None
-    if single and delay_ratio is None:  # the monitor, analytic and margins ask for the same one: computed once
+    if single and delay_ratio is None and rtol == KP_CR_RTOL and kp_top is None and scan == _SCAN:
+        # the monitor, analytic and margins ask for the same one: computed once
         return _kp_critical_one(disk, replace(control, kp=0.0), abs(float(x0)), float(duration))
     taus = np.atleast_1d(np.asarray([control.sample_period] if single else sample_periods, dtype=float))
     delays = np.full(taus.shape, control.input_delay) if delay_ratio is None else delay_ratio * taus
@@ -118,26 +123,30 @@ def simulated_kp_critical(disk: DiskParameters, control: ControlParameters, x0: 
     for i, (tau, delay) in enumerate(zip(taus.tolist(), delays.tolist())):
         limit = loop_kp_max(disk, tau, control.kd, delay)
         limit = limit if math.isfinite(limit) and limit > 0 else 2.0 * (disk.viscous_damping + control.kd) / tau
-        low[i], high[i] = max(limit * 1e-3, 1e-12), min(limit * 1e3, 1e6)
+        low[i], high[i] = max(limit * 1e-3, 1e-12), min(limit * 1e3, 1e6, kp_top or math.inf)
     result = np.full(taus.size, np.nan)
     active = np.ones(taus.size, bool)
     for _ in range(8):  # each round narrows [low, high] to one scan step
         if not active.any():
             break
-        idx = np.flatnonzero(active)
-        grid = np.geomspace(low[idx], high[idx], _SCAN, axis=1)  # (cells, scan)
+        idx = np.flatnonzero(active & (high > low))
+        active[:] = False
+        active[idx] = True
+        if not idx.size:
+            break
+        grid = np.geomspace(low[idx], high[idx], scan, axis=1)  # (cells, scan)
         shape = grid.shape
-        rest = _batch(disk, control, np.repeat(taus[idx], _SCAN).reshape(shape), grid, x0, span,
-                      np.repeat(delays[idx], _SCAN).reshape(shape))
+        rest = _batch(disk, control, np.repeat(taus[idx], scan).reshape(shape), grid, x0, span,
+                      np.repeat(delays[idx], scan).reshape(shape))
         for row, i in enumerate(idx.tolist()):
             flags = rest[row]
-            first_bad = int(np.argmin(flags)) if not flags.all() else _SCAN
-            if first_bad in (0, _SCAN):  # not at rest at the bottom of the range, or at rest up to the top
+            first_bad = int(np.argmin(flags)) if not flags.all() else scan
+            if first_bad in (0, scan):  # not at rest at the bottom of the range, or at rest up to the top
                 active[i] = False
                 continue
             low[i], high[i] = grid[row, first_bad - 1], grid[row, first_bad]
             result[i] = low[i]
-            if high[i] / low[i] - 1.0 <= KP_CR_RTOL:
+            if high[i] / low[i] - 1.0 <= rtol:
                 active[i] = False
     if single:
         value = float(result[0])

@@ -154,12 +154,14 @@ class PlantNode(ParameterizedNode):
 
     def _publish_diagnostics(self) -> None:
         m = self.model
-        if m.guard is not None:
-            level, message = ERROR, f"divergence guard: {m.guard}: torque off until ~/reset"
-        elif self.timed_out:
+        if self.timed_out:
             level, message = ERROR, "watchdog: no command, torque 0" + self.mode.timeout_note
         else:
             level, message = self.mode.status()
+        if m.guard is not None:
+            guard = f"divergence guard: {m.guard}: torque off until ~/reset"
+            message = guard if level != ERROR else f"{message}; {guard}"
+            level = ERROR
         if self.drops.total:
             level = max(level, WARN)
             message += f"; {self.drops.total} bad commands dropped"
