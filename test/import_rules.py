@@ -3,7 +3,7 @@
 Imports point one way: ``cli -> bench -> ros -> {bags, charts} -> core``.
 ``core`` imports nothing of the package outside ``core`` and never rclpy or
 matplotlib; ``bags`` and ``charts`` never import each other; only ``ros/``
-imports rclpy, and not ``ros/logic`` nor ``ros/params``; nothing imports
+imports rclpy, and not ``ros/logic``, ``ros/monitor_logic`` nor ``ros/params``; nothing imports
 ``cli/``.
 
 Two checks, because either alone misses something:
@@ -48,6 +48,7 @@ RULES = (
     Rule("ros", ("bench", "cli"), ()),
     Rule("ros.logic", ("bench", "cli"), _ROS_ONLY + ("matplotlib",)),
     Rule("ros.params", ("bench", "cli"), _ROS_ONLY + ("matplotlib",)),
+    Rule("ros.monitor_logic", ("bench", "cli"), _ROS_ONLY + ("matplotlib",)),
     Rule("bench", ("cli",), ()),
 )
 

@@ -54,3 +54,11 @@ def test_the_runtime_check_finds_what_is_loaded_indirectly(broken):
     # ... but ros.node imports rclpy, which ros.logic must not load
     assert "ros.logic: importing its modules loads rclpy" in found
     assert not any(v.startswith("core:") for v in found)  # the function-level import never ran
+
+
+def test_no_module_over_500_lines():
+    """A module that grows past 500 lines is split by concern (issue 8's rule)."""
+    root = Path(__file__).resolve().parents[1] / "sdfric_ros"
+    long = {str(p.relative_to(root)): n for p in root.rglob("*.py")
+            if (n := len(p.read_text(encoding="utf-8").splitlines())) > 500}
+    assert not long, long

@@ -58,6 +58,7 @@ def test_point_A_grows_in_realtime_as_the_measured_delay_predicts(domain, tmp_pa
     plant, mon = _status_of(st, "plant:"), _status_of(st, "monitor:")
     assert mon["theory_coulomb_stable"] is False and mon["theory_kp_cr"] < mon["kp"]
     assert mon["theory_kp_cr_method"] == "simulated" and mon["theory_delay"] > 0.0
+    assert plant["delay_mean"] > 0.0 and plant["delay_samples"] > 0  # the plant measured the delay it used
 
 
 def _status_of(st: dict, prefix: str) -> dict:

@@ -15,7 +15,8 @@ from sdfric_ros.bags.interfaces import (CLOCK, DIAGNOSTIC_ARRAY, FLOAT64_MULTI_A
                                         message_definition, type_description_hash)
 from sdfric_ros.bags.metadata import RELIABLE, QosProfile
 from sdfric_ros.bags.reader import BagContents, TopicInfo, find_mcaps, read_bag
-from sdfric_ros.bags.writer import BagWriter, write_trajectory_bag
+from sdfric_ros.bags.trajectory_bag import write_trajectory_bag
+from sdfric_ros.bags.writer import BagWriter
 from sdfric_ros.core.errors import BagError, BagWriteError
 
 __all__ = ["JointSeries", "JointStateSample", "decode_diagnostic_array", "decode_joint_state",

@@ -18,7 +18,7 @@ Examples
 >>> import tempfile
 >>> from sdfric_ros.core.config import load_config
 >>> from sdfric_ros.core.simulator import simulate
->>> from sdfric_ros.bags.writer import write_trajectory_bag
+>>> from sdfric_ros.bags.trajectory_bag import write_trajectory_bag
 >>> paper = load_config(); a = paper.point("A")
 >>> run = simulate(paper.disk, paper.control(a), paper.initial, 5.0)
 >>> with tempfile.TemporaryDirectory() as d:

@@ -9,7 +9,7 @@ chunk and sets :attr:`BagContents.truncated`; reading stops at the first cut.
 Examples
 --------
 >>> import tempfile
->>> from sdfric_ros.bags.writer import write_trajectory_bag
+>>> from sdfric_ros.bags.trajectory_bag import write_trajectory_bag
 >>> with tempfile.TemporaryDirectory() as d:
 ...     bag = read_bag(write_trajectory_bag(d, [0.0, 0.002], [0.4, 0.39], [0.0, -5.0]))
 >>> bag.topics["/joint_states"].count, bag.truncated

@@ -55,13 +55,14 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass, field
 from typing import Iterable
 
 import numpy as np
 
 from sdfric_ros.core.contracts import Envelope
-from sdfric_ros.core.halfcycle_fit import GROWTH_FACTOR, LINEAR_BAND, MapFit, confident_class, fit_map, point_class
+from sdfric_ros.core.halfcycle_fit import GROWTH_FACTOR, LINEAR_BAND, fit_map, point_class
+from sdfric_ros.core.halfcycles import (EnvelopeEstimate, _amplitudes, _data_centre, _Extreme, _from_fit,
+                                       _kinked_vertex, _Run, _vertex)
 from sdfric_ros.core.noise import LatticeEstimator, NoiseEstimator
 
 __all__ = ["LINEAR_BAND", "GROWTH_FACTOR", "K_SIGMA", "K_QUANTUM", "EnvelopeEstimate", "classify",
@@ -90,102 +91,6 @@ SETPOINT_TOLERANCE = 0.1
 _FLOOR = 1e-12  # relative: the smallest hysteresis and rest band, for noise-free data
 
 classify = point_class  # the class of a (r, c) pair without intervals (theory)
-
-
-@dataclass(frozen=True)
-class EnvelopeEstimate:
-    """What the envelope fit of one run says; ``r, c, q`` are None until three amplitudes are seen.
-
-    Times are relative to the run's first sample [s]; ``t_start`` is that sample's time as given.
-    """
-
-    envelope: Envelope
-    amplitudes: tuple[float, ...]
-    amplitude_times: tuple[float, ...]
-    r: float | None = None
-    c: float | None = None
-    q: float | None = None
-    limit_cycle_amplitude: float | None = None  # c / (r - 1) where r > 1
-    delta: float | None = None  # c / (1 + r): the stick-band half-width fC/kp
-    t_rest: float | None = None  # start of the final standstill, if the data end at rest
-    x_rest: float | None = None
-    n_samples: int = 0
-    r_ci: tuple[float, float] | None = None
-    c_ci: tuple[float, float] | None = None
-    q_ci: tuple[float, float] | None = None
-    delta_ci: tuple[float, float] | None = None
-    point_envelope: Envelope | None = None  # the class of the point estimate alone
-    noise_std: float | None = None
-    quantum: float = 0.0
-    hysteresis: float | None = None
-    setpoint: float = 0.0  # the centre the amplitudes are measured about
-    setpoint_estimated: float | None = None
-    warnings: tuple[str, ...] = ()
-    run: int = 0
-    t_start: float = 0.0
-    end: str = "data"  # why the run ended: data (still going), moved (after a rest), jump, reset (told)
-
-    def friction(self, kp: float) -> float | None:
-        """Identified Coulomb friction fC ~ kp Delta [N m]."""
-        return None if self.delta is None else kp * self.delta
-
-    def friction_ci(self, kp: float) -> tuple[float, float] | None:
-        return None if self.delta_ci is None else (kp * self.delta_ci[0], kp * self.delta_ci[1])
-
-    def as_dict(self) -> dict:
-        return {"envelope": self.envelope, "r": self.r, "c": self.c, "q": self.q,
-                "limit_cycle_amplitude": self.limit_cycle_amplitude, "delta": self.delta,
-                "t_rest": self.t_rest, "x_rest": self.x_rest, "n_amplitudes": len(self.amplitudes),
-                "n_samples": self.n_samples, "r_ci": _pair(self.r_ci), "c_ci": _pair(self.c_ci),
-                "q_ci": _pair(self.q_ci), "delta_ci": _pair(self.delta_ci), "noise_std": self.noise_std,
-                "quantum": self.quantum, "hysteresis": self.hysteresis, "setpoint": self.setpoint,
-                "setpoint_estimated": self.setpoint_estimated, "warnings": list(self.warnings), "run": self.run}
-
-
-def _pair(iv: tuple[float, float] | None) -> list[float] | None:
-    return None if iv is None else [float(iv[0]), float(iv[1])]
-
-
-@dataclass
-class _Extreme:
-    t: float
-    x: float  # raw position of the extreme sample
-    index: int  # global sample index
-    kind: int  # +1 maximum, -1 minimum
-
-
-@dataclass
-class _Run:
-    """The state of one run."""
-
-    index: int
-    t0: float
-    first_index: int
-    n: int = 0
-    extrema: list[tuple[float, float]] = field(default_factory=list)  # (t, refined x) of confirmed extrema
-    kinds: list[int] = field(default_factory=list)
-    direction: int = 0  # +1 looking for a maximum, -1 for a minimum, 0 not yet known
-    hi: _Extreme | None = None
-    lo: _Extreme | None = None
-    started: bool = False  # the zigzag runs (after the first noise window)
-    pending: list[tuple[float, float, int]] = field(default_factory=list)  # samples before that
-    at_rest: bool = False
-    centre: float = 0.0
-    rest_scale: float = 0.0
-    band: float = 0.0
-    exit: float = math.inf
-    t_rest: float | None = None
-    final: tuple[float, float] | None = None  # the last extremum, set at rest (None: the last confirmed one)
-    final_spread: float = 0.0  # how far the last reversal may lie from the rest position (unresolved creep)
-    rest_n: int = 0
-    dv_max: float = 0.0
-    v_prev: float | None = None
-    x_min: float = math.inf
-    x_max: float = -math.inf
-    end: str = "data"
-    # sliding rest window: monotonic deques of (t, x)
-    win_max: deque = field(default_factory=deque)
-    win_min: deque = field(default_factory=deque)
 
 
 class EnvelopeEstimator:
@@ -553,94 +458,6 @@ class EnvelopeEstimator:
         fit = fit_map(a, amplitude_std=amplitude_std, relative_std=relative)
         # noise-free data (noise=0: an exact simulation) leave no doubt: the point estimate's class is the class
         return _from_fit(fit, common, exact=self.fixed_noise == 0.0)
-
-
-def _vertex(ts: np.ndarray, xs: np.ndarray, kind: int) -> tuple[float, float, float] | None:
-    """``(t, x, curvature)`` of the LS parabola's vertex when it is an extreme of ``kind`` inside the samples."""
-    scale = max(float(np.max(np.abs(ts))), 1e-300)
-    u = ts / scale
-    a2, a1, a0 = (float(v) for v in np.polyfit(u, xs, 2))
-    if kind * a2 >= 0.0:
-        return None
-    u_peak = -a1 / (2.0 * a2)
-    if not u[0] <= u_peak <= u[-1]:
-        return None
-    return u_peak * scale, a0 - a1 * a1 / (4.0 * a2), a2 / (scale * scale)
-
-
-def _kinked_vertex(ts: np.ndarray, xs: np.ndarray, kind: int, guess: float) -> tuple[float, float] | None:
-    """``(t, x)`` of the extreme of two parabolas meeting with zero slope at t: a reversal under Coulomb friction.
-
-    The friction torque flips with the velocity, so the deceleration before a reversal differs from the
-    acceleration after it by 2 fC / m: the curvature jumps at the extreme.  For a given t the model
-    ``x + c_left (s - t)^2 [s < t] + c_right (s - t)^2 [s >= t]`` is linear; t minimises the squared
-    residuals (golden section in the samples' span around ``guess``).
-    """
-    scale = max(float(np.max(np.abs(ts))), 1e-300)
-    u = ts / scale
-
-    def fit(tc: float) -> tuple[float, np.ndarray]:
-        d2 = (u - tc) ** 2
-        left = u < tc
-        X = np.column_stack([np.ones_like(u), np.where(left, d2, 0.0), np.where(left, 0.0, d2)])
-        coef, *_ = np.linalg.lstsq(X, xs, rcond=None)
-        res = xs - X @ coef
-        return float(res @ res), coef
-
-    inner = np.sort(u)
-    lo, hi = float(inner[1]), float(inner[-2])
-    if not lo < guess / scale < hi:
-        return None
-    golden = (math.sqrt(5.0) - 1.0) / 2.0
-    a, b = lo, hi
-    c, d = b - golden * (b - a), a + golden * (b - a)
-    fc, fd = fit(c)[0], fit(d)[0]
-    for _ in range(40):
-        if fc < fd:
-            b, d, fd = d, c, fc
-            c = b - golden * (b - a)
-            fc = fit(c)[0]
-        else:
-            a, c, fc = c, d, fd
-            d = a + golden * (b - a)
-            fd = fit(d)[0]
-    tc = 0.5 * (a + b)
-    _, coef = fit(tc)
-    if kind * coef[1] >= 0.0 or kind * coef[2] >= 0.0:  # not an extreme of that kind on both sides
-        return None
-    return tc * scale, float(coef[0])
-
-
-def _from_fit(fit: MapFit, common: dict, exact: bool = False) -> EnvelopeEstimate:
-    r, c = fit.r, fit.c
-    point, q = point_class(r, c, fit.first_amplitude)
-    if exact and fit.amplitudes[-1] > GROWTH_FACTOR * fit.amplitudes[0]:
-        point = Envelope.GROWING
-    envelope = point if exact else confident_class(fit)
-    limit = c / (r - 1.0) if r > 1.0 and c > 0.0 else None
-    return EnvelopeEstimate(envelope, r=r, c=c, q=q, limit_cycle_amplitude=limit, delta=fit.delta(),
-                            r_ci=fit.r_ci, c_ci=fit.c_ci, q_ci=fit.q_ci, delta_ci=fit.delta_ci(),
-                            point_envelope=point, **common)
-
-
-def _data_centre(extrema: list[tuple[float, float]]) -> float | None:
-    """The median of (e_k + 2 e_{k+1} + e_{k+2}) / 4: the centre of the oscillation (Coulomb offsets cancel);
-    None below four reversals (one triple is no evidence against a setpoint)."""
-    if len(extrema) < 4:
-        return None
-    e = np.array([x for _, x in extrema])
-    return float(np.median((e[:-2] + 2.0 * e[1:-1] + e[2:]) / 4.0))
-
-
-def _amplitudes(extrema: list[tuple[float, float]], kinds: list[int], setpoint: float
-                ) -> tuple[list[float], list[float]]:
-    """Signed amplitudes about ``setpoint``: maxima and minima alternate, A_0 > 0."""
-    if not extrema:
-        return [], []
-    sign0 = 1.0 if extrema[0][1] - setpoint >= 0.0 else -1.0
-    kind0 = kinds[0]
-    amplitudes = [sign0 * (kind * kind0) * (x - setpoint) for (_, x), kind in zip(extrema, kinds)]
-    return amplitudes, [t for t, _ in extrema]
 
 
 def estimate_envelope(t: np.ndarray, x: np.ndarray, *, setpoint: float = 0.0, hysteresis: float | None = None,

@@ -2,7 +2,7 @@
 
 Subscribes ``/joint_states`` (picks ``joint_name``; the applied torque is the
 state's ``effort``, and only for a driver that leaves it empty does the monitor
-also subscribe ``/effort_controller/commands``); feeds :class:`sdfric_ros.ros.logic.MonitorLogic`
+also subscribe ``/effort_controller/commands``); feeds :class:`sdfric_ros.ros.monitor_logic.MonitorLogic`
 (the :class:`~sdfric_ros.core.envelope.EnvelopeEstimator` of ``sdfric analyze``)
 with the **header stamps**, never arrival times, so live, replayed and offline
 analysis of the same data agree.  Every ``diagnostic_period`` (steady clock,
@@ -45,7 +45,8 @@ from sdfric_ros.bags.cdr import JointReader
 from sdfric_ros.core.diagnostics import LOOP_PARAMETERS, SETTING_KEYS, TEXT_PARAMETERS, from_text
 from sdfric_ros.core.errors import InputError
 from sdfric_ros.core.parameters import ControlParameters, DiskParameters, disk_from_mapping
-from sdfric_ros.ros.logic import DropCounter, MonitorLogic
+from sdfric_ros.ros.logic import DropCounter
+from sdfric_ros.ros.monitor_logic import MonitorLogic
 from sdfric_ros.ros.node import ERROR, OK, WARN, ParameterizedNode, diagnostic_array, startup_checks, status
 from sdfric_ros.ros.params import MONITOR
 from sdfric_ros.ros.recorder import BagRecorder
