@@ -268,3 +268,29 @@ def test_launch_file_starts_the_three_installed_executables_with_one_params_file
         assert overrides["time_mode"].args == ("time_mode",)
     assert nodes["plant"]["condition"].args[0].args == ("plant",)
     assert len(nodes["plant"]["parameters"]) == 2  # start-up as the params file says (wait_for_nodes)
+
+
+def test_monitor_logic_computes_an_extended_theory_off_the_caller_and_reports_a_failure(monkeypatch):
+    """A delayed loop's theory is simulated on the worker thread: pending first, then the simulated keys; an
+    exception there is reported (theory_error), never raised into the caller."""
+    from sdfric_ros.core.parameters import ControlParameters, DiskParameters
+    from sdfric_ros.ros import monitor_logic
+    disk = DiskParameters(7.58e-5, 1e-4, 1.05e-2)
+    control = ControlParameters(2e-3, 0.25, input_delay=1e-3)
+    logic = monitor_logic.MonitorLogic(disk, control, 0.4, 32.4593)
+    first, _ = logic.report()
+    key = ("theory", disk, control, 0.4, 32.4593)
+    logic.background.wait(key, timeout=120)
+    done, _ = logic.report()
+    assert done["theory_pending"] is False and done["theory_kp_cr_method"] == "simulated"
+    assert done["theory_kp_cr"] is not None and done["theory_x0_cr"] is None
+    assert first["theory_pending"] in (True, False)  # the first report never waits for it
+    def boom(*args):
+        raise RuntimeError("no luck")
+    monkeypatch.setattr(monitor_logic, "theory", boom)
+    other = ControlParameters(2e-3, 0.2, input_delay=1e-3)
+    logic.set_parameters(disk, other, 0.4, 32.4593)
+    logic.background.wait(("theory", disk, other, 0.4, 32.4593), timeout=60)
+    out, _ = logic.report()
+    assert out["theory_error"] == "theory failed: RuntimeError: no luck" and out["theory_pending"] is False
+    logic.background.close()

@@ -53,7 +53,8 @@ def test_point_A_grows_in_realtime_as_the_measured_delay_predicts(domain, tmp_pa
     """Table 2 point A has no margin for a loop delay: with the delay the plant measures, the theory says
     it grows, and it does (the divergence guard turns the torque off)."""
     def done(plant: dict, mon: dict) -> bool:
-        return _measured_theory(mon) and (plant.get("guard") not in (None, "ok") or mon.get("envelope") == "growing")
+        return _measured_theory(mon) and (plant.get("delay_samples") or 0) > 0 and \
+            (plant.get("guard") not in (None, "ok") or mon.get("envelope") == "growing")
     st = _run(domain, tmp_path, "point_A.yaml", done, overrides={"time_mode": "realtime"})
     plant, mon = _status_of(st, "plant:"), _status_of(st, "monitor:")
     assert mon["theory_coulomb_stable"] is False and mon["theory_kp_cr"] < mon["kp"]

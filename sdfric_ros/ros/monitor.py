@@ -213,6 +213,9 @@ class MonitorNode(ParameterizedNode):
         if values.get("samples_missed"):
             level = max(level, WARN)
             message += f"; {values['samples_missed']} samples never arrived"
+        if values.get("theory_error"):
+            level = max(level, WARN)
+            message += f"; {values['theory_error']}"
         for warning in values.get("warnings") or ():
             level = max(level, WARN)
             message += f"; {warning}"

@@ -9,7 +9,9 @@ simulates (an extended loop) is computed by :class:`Background` on a worker thre
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
+import queue
+import threading
+from concurrent.futures import Future
 from dataclasses import dataclass
 
 from sdfric_ros.core.contracts import DECIDED_ENVELOPES
@@ -52,7 +54,9 @@ class Background:
     """Values computed on one worker thread, so that a node's executor never waits for a slow theory.
 
     :meth:`get` returns the value for ``key`` once computed, None while it is being computed (the
-    first call submits ``compute``).  The most recent :data:`size` values are kept.
+    first call submits ``compute``).  The most recent :data:`size` values are kept.  The worker is a daemon
+    thread: a process that stops never waits for a computation in progress (a ``ThreadPoolExecutor``'s
+    worker is joined at exit -- seconds of a simulated theory between SIGTERM and the exit).
 
     >>> bg = Background()
     >>> bg.get(("k",), lambda: 42) is None or True, bg.wait(("k",))
@@ -62,9 +66,31 @@ class Background:
     size = 16
 
     def __init__(self) -> None:
-        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="theory")
+        self._jobs: queue.SimpleQueue = queue.SimpleQueue()
+        self._thread: threading.Thread | None = None
         self._values: dict = {}
         self._pending: dict = {}
+
+    def _submit(self, compute) -> Future:
+        future: Future = Future()
+        self._jobs.put((future, compute))
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._work, name="theory", daemon=True)
+            self._thread.start()
+        return future
+
+    def _work(self) -> None:
+        while True:
+            job = self._jobs.get()
+            if job is None:
+                return
+            future, compute = job
+            if not future.set_running_or_notify_cancel():
+                continue  # cancelled while it waited: newer inputs came
+            try:
+                future.set_result(compute())
+            except BaseException as exc:  # noqa: BLE001 -- reported by get(), never raised in the worker
+                future.set_exception(exc)
 
     def get(self, key, compute):
         """The value of ``key`` (a tuple whose first item names the kind), None while computing.  Submitting a
@@ -76,7 +102,7 @@ class Background:
             for other, f in list(self._pending.items()):
                 if other[0] == key[0] and f.cancel():
                     del self._pending[other]
-            self._pending[key] = self._pool.submit(compute)
+            self._pending[key] = self._submit(compute)
             return None
         if not future.done():
             return None
@@ -97,7 +123,10 @@ class Background:
         return self.get(key, lambda: None)
 
     def close(self) -> None:
-        self._pool.shutdown(wait=False, cancel_futures=True)
+        """No new computation starts; one in progress is abandoned with the process (daemon thread)."""
+        for future in self._pending.values():
+            future.cancel()
+        self._jobs.put(None)
 
 
 def analytic_inputs_check(disk: DiskParameters, control: ControlParameters) -> None:
@@ -121,6 +150,7 @@ class MonitorLogic:
         self.hysteresis, self.rest_time, self.noise = hysteresis, rest_time, noise
         self.on_grid = on_grid  # sim mode: stamps are j tau, so a skipped j is a lost sample
         self.background = Background()
+        self.theory_error: str | None = None
         self.set_parameters(disk, control, x0, velocity_amplitude)
         self.reset()
 
@@ -131,6 +161,7 @@ class MonitorLogic:
         if not cheap_theory(disk, control):
             analytic_inputs_check(disk, control)
         self.disk, self.control, self.x0, self.velocity_amplitude = disk, control, x0, velocity_amplitude
+        self.theory_error = None
         if cheap_theory(disk, control):
             self._theory = theory(disk, control, x0, velocity_amplitude)
         else:
@@ -139,9 +170,13 @@ class MonitorLogic:
                        lambda: theory(disk, control, x0, velocity_amplitude))
 
     def _slow(self, key, compute):
-        """A slow value (None while computing); an exception in it is logged by the node as None."""
+        """A slow value (None while computing); one that failed is None and its error kept in
+        :attr:`theory_error` (reported, never raised into the node's callback)."""
         value = self.background.get(key, compute)
-        return None if isinstance(value, BaseException) else value
+        if isinstance(value, BaseException):
+            self.theory_error = f"{key[0]} failed: {type(value).__name__}: {value}"
+            return None
+        return value
 
     @property
     def theory(self) -> Theory | None:
@@ -239,7 +274,8 @@ class MonitorLogic:
             "theory_r": finite_or_none(th.r) if th is not None else None,
             "theory_c": finite_or_none(th.c) if th is not None else None,
             "theory_delta": finite_or_none(th.delta) if th is not None else None,
-            "theory_pending": full is None,
+            "theory_pending": full is None and self.theory_error is None,
+            "theory_error": self.theory_error,
         }
         for key in ("theta", "p", "sigma", "rho", "vartheta", "region", "frictionless_stable", "df_stable",
                     "coulomb_stable", "x0_cr", "kp_cr", "kp_max", "kp_passivity", "rest_band"):
