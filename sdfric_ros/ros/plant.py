@@ -38,6 +38,13 @@ integrates up to its arrival with the old torque.  Past ``command_timeout``
 without a command the torque drops to 0 (from the instant of the timeout) and
 an ERROR diagnostic says so; the next command resumes normal operation.
 
+The drive's side of the loop (docs/design.md, "Beyond the paper"): a command acts ``input_delay`` after
+its sample (sim mode: exactly at t_j + d, the simulator's pipeline; realtime: d after it arrived); the
+disk sticks while |u| <= ``static_friction``; the published position is the encoder's (``position_quantum``,
+``position_noise``, ``noise_seed``); a realtime command's ``sample_stamp_ns`` gives the loop's measured delay
+(``delay_mean``, ``delay_p99``, ``delay_max``); beyond ``position_limit``/``velocity_limit`` the divergence
+guard turns the torque off (ERROR) until ``~/reset``.
+
 The two modes are two small classes (:class:`Lockstep`, :class:`Realtime`)
 behind one node: the node owns the model, the topics and the diagnostics; the
 mode decides when to integrate and publish.
