@@ -42,7 +42,7 @@ from numpy.typing import ArrayLike
 
 from sdfric_ros.core.contracts import Outcome
 from sdfric_ros.core.errors import ParameterError
-from sdfric_ros.core.parameters import check_real
+from sdfric_ros.core.parameters import check_real, delay_split_arrays
 from sdfric_ros.core.simulator import DIVERGED
 
 __all__ = ["REST", "GROWING", "UNDECIDED", "BATCH_OUTCOMES", "MAX_CELL_SAMPLES", "BatchResult", "coefficients", "slip",
@@ -299,12 +299,10 @@ class _ActiveCells:
             floats["q"] = columns["q"]
         self.hist = np.zeros((x.size, 0))
         if self.delayed:
-            tau, delay = columns["tau"], columns["delay"]
-            whole = np.floor(delay / tau + 1e-9)
-            offset = delay - whole * tau
-            offset = np.where(offset <= 1e-9 * tau, 0.0, offset)
+            tau = columns["tau"]
+            whole, offset = delay_split_arrays(columns["delay"], tau)
             floats["offset"] = offset
-            ints["nd"] = whole.astype(np.int64)
+            ints["nd"] = whole
             self.hist = np.zeros((x.size, int(whole.max()) + 2))
             for name, dt in (("off", offset), ("rest", tau - offset)):
                 for key, value in zip(("e1", "e2", "ex"), coefficients(dt, columns["m"], columns["b"])):

@@ -22,10 +22,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from sdfric_ros.core.errors import ParameterError
 
 __all__ = ["check_real", "check_double", "describe_range", "shown", "Limit", "LIMITS", "DiskParameters",
-           "ControlParameters", "delay_split", "InitialState", "Dimensionless", "dimensionless",
+           "ControlParameters", "quantize", "delay_split", "delay_split_arrays", "InitialState", "Dimensionless", "dimensionless",
            "EXTENSION_DEFAULTS", "disk_from_mapping", "control_from_mapping"]
 
 
@@ -253,9 +255,8 @@ class ControlParameters:
         return self.kd == 0.0 and self.input_delay == 0.0 and self.position_quantum == 0.0
 
     def measure(self, position: float) -> float:
-        """The position the controller sees: ``q floor(x/q + 1/2)`` (the angle itself for q = 0)."""
-        q = self.position_quantum
-        return position if q == 0.0 else q * math.floor(position / q + 0.5)
+        """The position the controller sees: :func:`quantize` with this quantum."""
+        return quantize(position, self.position_quantum)
 
     def command(self, position: float, previous: float | None = None) -> float:
         """The ZOH torque for a seen position ``x^_j`` (and ``x^_{j-1}`` for kd > 0; None: the same sample).
@@ -276,20 +277,32 @@ class ControlParameters:
         return delay_split(self.input_delay, self.sample_period)
 
 
+def quantize(x: float, quantum: float) -> float:
+    """An encoder's reading of ``x``: ``q floor(x/q + 1/2)`` (``x`` itself for q = 0).
+
+    >>> quantize(0.0123456, 1e-3), quantize(0.0123456, 0.0)
+    (0.012, 0.0123456)
+    """
+    return x if quantum == 0.0 else quantum * math.floor(x / quantum + 0.5)
+
+
 def delay_split(input_delay: float, sample_period: float) -> tuple[int, float]:
     """``d = n tau + offset``, n whole samples and 0 <= offset < tau (an offset within 1e-9 tau of 0 or tau is 0).
 
     >>> delay_split(5e-4, 1e-3), delay_split(1e-3, 1e-3), delay_split(2.5e-3, 1e-3)[0]
     ((0, 0.0005), (1, 0.0), 2)
     """
-    if input_delay <= 0.0:
-        return 0, 0.0
-    ratio = input_delay / sample_period
-    n = math.floor(ratio + 1e-9)
-    offset = input_delay - n * sample_period
-    if offset <= 1e-9 * sample_period:
-        offset = 0.0
-    return int(n), offset
+    n, offset = delay_split_arrays(input_delay, sample_period)
+    return int(n), float(offset)
+
+
+def delay_split_arrays(input_delay, sample_period) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`delay_split` elementwise (the batch simulator's cells): whole samples (int64) and offsets."""
+    delay = np.asarray(input_delay, dtype=float)
+    tau = np.asarray(sample_period, dtype=float)
+    whole = np.floor(delay / tau + 1e-9)
+    offset = delay - whole * tau
+    return whole.astype(np.int64), np.where(offset <= 1e-9 * tau, 0.0, offset)
 
 
 @dataclass(frozen=True)

@@ -37,7 +37,7 @@ import numpy as np
 
 from sdfric_ros.core.contracts import Outcome
 from sdfric_ros.core.errors import ParameterError
-from sdfric_ros.core.parameters import LIMITS, ControlParameters, DiskParameters, InitialState, check_real
+from sdfric_ros.core.parameters import LIMITS, ControlParameters, DiskParameters, InitialState, check_real, quantize
 
 __all__ = ["EventKind", "REVERSAL", "STICK", "SLIP", "Event", "propagate", "advance_interval", "CommandPipeline",
            "Encoder", "SimulationResult", "simulate",
@@ -104,8 +104,7 @@ class Encoder:
     def read(self, x: float) -> float:
         if self.rng is not None:
             x = x + self.noise * float(self.rng.standard_normal())
-        q = self.quantum
-        return x if q == 0.0 else q * math.floor(x / q + 0.5)
+        return quantize(x, self.quantum)
 
 
 @dataclass
