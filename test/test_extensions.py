@@ -243,3 +243,19 @@ def test_simulate_and_points_take_the_extensions(capsys, tmp_path):
     from sdfric_ros.cli.main import main
     assert main(["points", "--config", str(bad)]) == 2
     assert "static_friction = 0.01 is below coulomb_friction" in capsys.readouterr().err
+
+
+def test_a_simulated_limit_stops_soon_after_its_cancel_event():
+    """The monitor's worker sets the event when the node stops: the computation must not run on."""
+    import threading
+    import time
+    from sdfric_ros.core import loop_limits
+    event = threading.Event()
+    disk = DiskParameters(7.58e-5, 1e-4, 1.05e-2)
+    control = ControlParameters(3.3e-4, 1.0, input_delay=1e-4)
+    threading.Timer(0.1, event.set).start()
+    t0 = time.monotonic()
+    with pytest.raises(loop_limits.Cancelled), loop_limits.cancellable(event):
+        loop_limits.simulated_kp_critical(disk, control, 0.4, sample_periods=np.array([3.3e-4, 5e-4]))
+    assert time.monotonic() - t0 < 10.0  # uncancelled it takes several seconds; checked every 1 % of a run
+    assert loop_limits.simulated_kp_critical(disk, ControlParameters(2e-3, 1.0, kd=1e-4), 0.4) is not None

@@ -25,8 +25,11 @@ Examples
 from __future__ import annotations
 
 import math
+import threading
+from contextlib import contextmanager
 from dataclasses import replace
 from functools import lru_cache
+from typing import Iterator
 
 import numpy as np
 
@@ -34,7 +37,7 @@ from sdfric_ros.core.batch import REST, simulate_batch
 from sdfric_ros.core.parameters import ControlParameters, DiskParameters
 from sdfric_ros.core.loop_stability import loop_kp_max
 
-__all__ = ["KP_CR_RTOL", "MAX_RUN_SAMPLES", "eq24_applies", "kp_cr_method", "simulated_coulomb_stable", "simulated_kp_critical", "simulated_tau_safe",
+__all__ = ["KP_CR_RTOL", "MAX_RUN_SAMPLES", "Cancelled", "cancellable", "eq24_applies", "kp_cr_method", "simulated_coulomb_stable", "simulated_kp_critical", "simulated_tau_safe",
            "passivity_kp", "rest_band"]
 
 #: Relative tolerance of the simulated kp_cr.
@@ -55,13 +58,37 @@ def kp_cr_method(control: ControlParameters, disk: DiskParameters) -> str:
     return "eq24" if eq24_applies(control, disk) else "simulated"
 
 
+class Cancelled(Exception):
+    """A simulated limit was abandoned: the :func:`cancellable` event of its thread was set."""
+
+
+_CANCEL = threading.local()
+
+
+@contextmanager
+def cancellable(event: threading.Event) -> Iterator[None]:
+    """The simulated limits computed inside stop with :class:`Cancelled` soon after ``event`` is set (checked
+    every 1 % of a batch run): a process that stops need not wait for them."""
+    _CANCEL.event = event
+    try:
+        yield
+    finally:
+        _CANCEL.event = None
+
+
+def _check_cancel(_fraction: float) -> None:
+    event = getattr(_CANCEL, "event", None)
+    if event is not None and event.is_set():
+        raise Cancelled("the simulated limit was abandoned")
+
+
 def _batch(disk: DiskParameters, control: ControlParameters, taus: np.ndarray, kps: np.ndarray, x0: float,
            duration: float, delays: np.ndarray | float | None = None) -> np.ndarray:
     res = simulate_batch(disk.inertia, disk.viscous_damping, disk.coulomb_friction, taus, kps,
                          x0 + control.setpoint, 0.0, duration=duration, setpoint=control.setpoint,
                          max_effort=control.max_effort, static_friction=disk.static_friction, kd=control.kd,
                          input_delay=control.input_delay if delays is None else delays,
-                         position_quantum=control.position_quantum)
+                         position_quantum=control.position_quantum, progress=_check_cancel)
     return res.outcome == REST
 
 

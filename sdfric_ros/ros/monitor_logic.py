@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from sdfric_ros.core.contracts import DECIDED_ENVELOPES
 from sdfric_ros.core.envelope import EnvelopeEstimate, EnvelopeEstimator
 from sdfric_ros.core.identification import Identification, Identifier, with_envelope
-from sdfric_ros.core.loop_limits import eq24_applies, kp_cr_method
+from sdfric_ros.core.loop_limits import cancellable, eq24_applies, kp_cr_method
 from sdfric_ros.core.loop_stability import loop_kp_max
 from sdfric_ros.core.parameters import ControlParameters, DiskParameters
 from sdfric_ros.core.point_analysis import (MARGIN_KEYS, PredictedEnvelope, analytic, finite_or_none, margins,
@@ -68,6 +68,7 @@ class Background:
     def __init__(self) -> None:
         self._jobs: queue.SimpleQueue = queue.SimpleQueue()
         self._thread: threading.Thread | None = None
+        self._closing = threading.Event()
         self._values: dict = {}
         self._pending: dict = {}
 
@@ -88,7 +89,8 @@ class Background:
             if not future.set_running_or_notify_cancel():
                 continue  # cancelled while it waited: newer inputs came
             try:
-                future.set_result(compute())
+                with cancellable(self._closing):  # a simulated limit stops soon after close()
+                    future.set_result(compute())
             except BaseException as exc:  # noqa: BLE001 -- reported by get(), never raised in the worker
                 future.set_exception(exc)
 
@@ -123,7 +125,9 @@ class Background:
         return self.get(key, lambda: None)
 
     def close(self) -> None:
-        """No new computation starts; one in progress is abandoned with the process (daemon thread)."""
+        """No new computation starts; one in progress stops at its next check (and dies with the process: a
+        daemon thread)."""
+        self._closing.set()
         for future in self._pending.values():
             future.cancel()
         self._jobs.put(None)
