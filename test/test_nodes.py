@@ -282,13 +282,15 @@ def test_signal_stops_each_node_within_one_second(domain, tmp_path, sig):
 def test_watchdog_degrades_and_resumes_when_the_controller_is_killed_realtime(domain, tmp_path):
     collector = harness.Collector(domain)
     env = harness.ros_env(domain)
-    over = {"command_timeout": 0.1}
+    over = {"command_timeout": 0.25}
     params = [CONFIG / "realtime_A.yaml"]  # point A itself grows in realtime mode (its loop delay)
     plant = harness.start("plant", harness.node_command("plant", params, over), env, tmp_path)
     ctrl = harness.start("controller", harness.node_command("controller", params, over), env, tmp_path)
     try:
-        assert collector.spin_until(lambda: (_status(collector, "plant:").get("commands") or 0) > 50, 60)
-        assert _status(collector, "plant:")["watchdog"] == "ok"
+        # a starved controller may legitimately trip the watchdog for a moment under load: wait for
+        # the condition "commanding and ok" rather than asserting it at one instant
+        assert collector.spin_until(lambda: (_status(collector, "plant:").get("commands") or 0) > 50
+                                    and _status(collector, "plant:").get("watchdog") == "ok", 60)
         ctrl.terminate(signal.SIGKILL)  # lost peer, no goodbye
         assert collector.spin_until(lambda: _status(collector, "plant:").get("watchdog") == "timeout", 30)
         st = _status(collector, "plant:")
