@@ -96,10 +96,19 @@ def test_defaults_reproduce_the_paper_loop_bit_for_bit():
     taus = np.geomspace(2e-4, 5e-3, 40)[:, None]
     kps = np.geomspace(0.02, 2, 40)[None, :]
     d = cfg.disk
-    b = simulate_batch(d.inertia, d.viscous_damping, d.coulomb_friction, taus, kps, 0.4, duration=2.0)
+    b = simulate_batch(d.inertia, d.viscous_damping, d.coulomb_friction, taus, kps, 0.4, duration=2.0,
+                       kernel="numpy")  # the vectorised reference, unchanged since the hashes were taken
     digest = hashlib.sha256(b.outcome.tobytes() + b.t_rest.tobytes() + b.x_final.tobytes() + b.v_final.tobytes()
                             + b.n_samples.tobytes()).hexdigest()
     assert digest == GOLDEN["batch_40x40"]
+    # the compiled kernel (the default) is the scalar simulator bit for bit on the same grid
+    c = simulate_batch(d.inertia, d.viscous_damping, d.coulomb_friction, taus, kps, 0.4, duration=2.0)
+    assert np.array_equal(c.outcome, b.outcome) and np.array_equal(c.n_samples, b.n_samples)
+    for i, k in [(0, 0), (7, 31), (20, 20), (39, 5), (33, 12), (39, 39)]:
+        run = simulate(d, ControlParameters(float(taus[i, 0]), float(kps[0, k])), InitialState(0.4), 2.0)
+        last = int(c.n_samples[i, k]) - 1
+        assert (c.x_final[i, k], c.v_final[i, k]) == (run.x[last], run.v[last])
+        assert run.t_rest is None or c.t_rest[i, k] == run.t_rest
 
 
 def test_static_friction_holds_until_breakaway_then_slips_with_coulomb():
@@ -248,14 +257,23 @@ def test_simulate_and_points_take_the_extensions(capsys, tmp_path):
 def test_a_simulated_limit_stops_soon_after_its_cancel_event():
     """The monitor's worker sets the event when the node stops: the computation must not run on."""
     import threading
-    import time
     from sdfric_ros.core import loop_limits
     event = threading.Event()
     disk = DiskParameters(7.58e-5, 1e-4, 1.05e-2)
     control = ControlParameters(3.3e-4, 1.0, input_delay=1e-4)
-    threading.Timer(0.1, event.set).start()
-    t0 = time.monotonic()
-    with pytest.raises(loop_limits.Cancelled), loop_limits.cancellable(event):
-        loop_limits.simulated_kp_critical(disk, control, 0.4, sample_periods=np.array([3.3e-4, 5e-4]))
-    assert time.monotonic() - t0 < 10.0  # uncancelled it takes several seconds; checked every 1 % of a run
+    seen: list[float] = []
+    original = loop_limits._check_cancel
+
+    def watch(fraction: float) -> None:  # cancel once the first batch run is a tenth done
+        seen.append(fraction)
+        if fraction >= 0.1:
+            event.set()
+        original(fraction)
+    loop_limits._check_cancel = watch
+    try:
+        with pytest.raises(loop_limits.Cancelled), loop_limits.cancellable(event):
+            loop_limits.simulated_kp_critical(disk, control, 0.4, sample_periods=np.array([3.3e-4, 5e-4]))
+    finally:
+        loop_limits._check_cancel = original
+    assert 0.1 <= seen[-1] < 0.2  # checked every 1 % of a run: stopped at the next check
     assert loop_limits.simulated_kp_critical(disk, ControlParameters(2e-3, 1.0, kd=1e-4), 0.4) is not None

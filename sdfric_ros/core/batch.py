@@ -10,8 +10,10 @@ the same sweep, and a cell leaves the active set when it is at rest for ever
 or -- with ``stop_growing`` -- once it is known to grow.  ``b = 0`` (parabolic
 slip) is supported, also mixed with ``b > 0`` cells.
 
-The arithmetic is the scalar simulator's, operation for operation, so the two
-agree to rounding (the tests check 1e-12 on random cells).
+That vectorised numpy form is the checked reference (``kernel="numpy"``); by default each cell runs
+through the compiled kernel of :mod:`sdfric_ros.core.batch_compiled` (numba), which repeats the scalar
+simulator's arithmetic operation for operation: its trajectories are the scalar ones bit for bit, and the
+numpy reference agrees with both to rounding (the tests check 1e-12 on random cells).
 
 Outcome of a cell (:class:`~sdfric_ros.core.contracts.Outcome` codes :data:`REST`, :data:`GROWING`,
 :data:`UNDECIDED`):
@@ -45,7 +47,7 @@ from sdfric_ros.core.errors import ParameterError
 from sdfric_ros.core.parameters import check_real, delay_split_arrays
 from sdfric_ros.core.simulator import DIVERGED
 
-__all__ = ["REST", "GROWING", "UNDECIDED", "BATCH_OUTCOMES", "MAX_CELL_SAMPLES", "BatchResult", "coefficients", "slip",
+__all__ = ["REST", "GROWING", "UNDECIDED", "BATCH_OUTCOMES", "MAX_CELL_SAMPLES", "KERNELS", "BatchResult", "coefficients", "slip",
            "time_to_zero_velocity",
            "propagate_batch", "n_samples_for", "simulate_batch"]
 
@@ -55,6 +57,8 @@ REST, GROWING, UNDECIDED = Outcome.REST.code, Outcome.GROWING.code, Outcome.UNDE
 BATCH_OUTCOMES = (Outcome.REST, Outcome.GROWING, Outcome.UNDECIDED)
 #: At most this many sampling intervals (cells x samples) per :func:`simulate_batch` call.
 MAX_CELL_SAMPLES = 2e10
+#: The kernels :func:`simulate_batch` can run: the compiled one (default) and the numpy reference.
+KERNELS = ("compiled", "numpy")
 
 
 @dataclass
@@ -114,7 +118,7 @@ def simulate_batch(inertia: ArrayLike, viscous_damping: ArrayLike, coulomb_frict
                    static_friction: ArrayLike | None = None, kd: ArrayLike = 0.0, input_delay: ArrayLike = 0.0,
                    position_quantum: ArrayLike = 0.0,
                    growth_factor: float = 1.02, stop_growing: bool = True, record: bool = False,
-                   progress: Callable[[float], None] | None = None) -> BatchResult:
+                   progress: Callable[[float], None] | None = None, kernel: str = "compiled") -> BatchResult:
     """Exact simulation of Eq. 1 for every cell of broadcast parameter arrays (SI units).
 
     Parameters
@@ -143,7 +147,12 @@ def simulate_batch(inertia: ArrayLike, viscous_damping: ArrayLike, coulomb_frict
     record : bool
         Keep the sampled trajectories (memory: cells x longest run; for tests and small batches).
     progress : callable, optional
-        Called with the fraction of sweeps done (0..1), about every 1 % of the sweeps.
+        Called with the fraction done (0..1), about every 1 % of the work; an exception it raises
+        (a cancellation) stops the run.
+    kernel : {"compiled", "numpy"}
+        ``compiled`` (default): :mod:`sdfric_ros.core.batch_compiled`, each cell by the scalar simulator's
+        arithmetic in machine code (bit for bit the scalar trajectories); ``numpy``: the vectorised
+        reference of :mod:`sdfric_ros.core.batch_kernel` it is tested against (agrees to rounding).
 
     Returns
     -------
@@ -168,7 +177,12 @@ def simulate_batch(inertia: ArrayLike, viscous_damping: ArrayLike, coulomb_frict
         raise ParameterError(f"{n_cells} cells of duration = {duration:g} s are {work:.3g} sampling intervals: "
                              f"allowed at most {MAX_CELL_SAMPLES:.0e} per call (fewer cells, a shorter duration "
                              "or a longer sample period)")
+    if kernel not in KERNELS:
+        raise ParameterError(f"kernel = {kernel!r} is not one of {', '.join(KERNELS)}")
     out = _Results(n_cells, n_max, columns["x"], columns["v"], record)
+    if kernel == "compiled":
+        _run_compiled(columns, n_total, out, growth_factor, stop_growing, record, progress)
+        return out.result(shape)
     cells = _ActiveCells(columns, n_total)
     clamp = bool(np.isfinite(columns["umax"]).any())
     step_report = max(1, n_max // 100)
@@ -180,7 +194,7 @@ def simulate_batch(inertia: ArrayLike, viscous_damping: ArrayLike, coulomb_frict
         if cells.pd:
             if j > 0:  # x^_{-1} = x^_0: no derivative term at the first sample
                 u = u - col["kd"] * (seen - col["prev"]) / col["tau"]
-            col["moved"][:] = (seen != col["prev"]) if j > 0 else 0.0
+            col["moved"][:] = ((seen != col["prev"]) & (col["kd"] != 0.0)) if j > 0 else 0.0  # per cell, as scalar
             col["prev"][:] = seen
         if clamp:
             u = np.clip(u, -col["umax"], col["umax"])
@@ -200,6 +214,30 @@ def simulate_batch(inertia: ArrayLike, viscous_damping: ArrayLike, coulomb_frict
     if progress is not None:
         progress(1.0)
     return out.result(shape)
+
+
+def _run_compiled(columns: dict[str, np.ndarray], n_total: np.ndarray, out: "_Results", growth_factor: float,
+                  stop_growing: bool, record: bool, progress: Callable[[float], None] | None) -> None:
+    """Every cell through the compiled kernel, in about 100 slices of equal work (progress between them)."""
+    from sdfric_ros.core.batch_compiled import run_cells
+    whole, offset = delay_split_arrays(columns["delay"], columns["tau"])
+    work = np.cumsum(n_total, dtype=float)
+    total = float(work[-1]) if work.size else 0.0
+    slices = np.searchsorted(work, np.linspace(0.0, total, 101)[1:], side="left") + 1 if total else np.zeros(0, int)
+    empty = np.empty((0, 0))
+    xs = out.xs if record else empty
+    vs = out.vs if record else empty
+    start = 0
+    for stop in np.unique(np.minimum(slices, n_total.size)).tolist():
+        run_cells(start, stop, columns["m"], columns["b"], columns["fc"], columns["tau"], columns["kp"], columns["x"],
+                  columns["v"], columns["xd"], columns["umax"], columns["fs"], columns["kd"], whole, offset,
+                  columns["q"], n_total, growth_factor, stop_growing, out.outcome, out.t_rest, out.x_final,
+                  out.v_final, out.n_done, out.n_rev, out.max_amp, xs, vs, record)
+        start = stop
+        if progress is not None:
+            progress(work[stop - 1] / total)
+    if progress is not None:
+        progress(1.0)
 
 
 def _quantize(x: np.ndarray, q: np.ndarray) -> np.ndarray:
