@@ -86,3 +86,23 @@ def test_progress_rises_to_one_and_a_raise_in_it_stops_the_run():
 def test_an_unknown_kernel_is_refused():
     with pytest.raises(ParameterError, match="kernel = 'fortran'"):
         simulate_batch(1.0, 0.0, 0.0, 1e-3, 0.1, 0.1, duration=1.0, kernel="fortran")
+
+
+def test_the_first_half_cycle_amplitudes_are_the_scalar_runs_extrema():
+    cells = _random_cells(13, 60)
+    res = _batch(cells, 1.0, amplitudes=6, stop_growing=False)
+    assert res.amplitudes.shape == (60, 6)
+    from sdfric_ros.core.simulator import REVERSAL, STICK
+    for i in range(60):
+        disk = DiskParameters(cells["m"][i], cells["b"][i], cells["fc"][i], static_friction=cells["fs"][i])
+        control = ControlParameters(cells["tau"][i], cells["kp"][i], setpoint=cells["xd"][i], kd=cells["kd"][i],
+                                    input_delay=cells["delay"][i], position_quantum=cells["q"][i])
+        run = simulate(disk, control, InitialState(cells["x0"][i], cells["v0"][i]), 1.0)
+        expect = [abs(e.x - cells["xd"][i]) for e in run.events if e.kind in (REVERSAL, STICK)]
+        if cells["v0"][i] == 0.0:
+            expect.insert(0, abs(cells["x0"][i] - cells["xd"][i]))
+        got = res.amplitudes[i]
+        k = min(6, len(expect))
+        assert np.array_equal(got[:k], expect[:k]) and np.all(np.isnan(got[k:])), i
+    with pytest.raises(ParameterError, match="amplitudes = 3 needs kernel"):
+        _batch(cells, 1.0, amplitudes=3, kernel="numpy")

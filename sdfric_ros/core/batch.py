@@ -82,6 +82,9 @@ class BatchResult:
     x, v : ndarray or None
         With ``record=True``: sampled trajectories, shape ``(cells..., n_max)``, NaN after a
         cell stopped (a cell at rest repeats its rest state up to its own last sample).
+    amplitudes : ndarray or None
+        With ``amplitudes=K``: the first K half-cycle amplitudes ``|x - x_d|`` at zero velocity (the
+        initial one first when ``v0 = 0``), shape ``(cells..., K)``, NaN where a cell had fewer.
     """
 
     outcome: np.ndarray
@@ -93,6 +96,7 @@ class BatchResult:
     max_amplitude: np.ndarray
     x: np.ndarray | None = None
     v: np.ndarray | None = None
+    amplitudes: np.ndarray | None = None
 
     def fraction(self, code: int) -> float:
         """Fraction of cells with the outcome ``code``."""
@@ -118,7 +122,8 @@ def simulate_batch(inertia: ArrayLike, viscous_damping: ArrayLike, coulomb_frict
                    static_friction: ArrayLike | None = None, kd: ArrayLike = 0.0, input_delay: ArrayLike = 0.0,
                    position_quantum: ArrayLike = 0.0,
                    growth_factor: float = 1.02, stop_growing: bool = True, record: bool = False,
-                   progress: Callable[[float], None] | None = None, kernel: str = "compiled") -> BatchResult:
+                   progress: Callable[[float], None] | None = None, kernel: str = "compiled",
+                   amplitudes: int = 0) -> BatchResult:
     """Exact simulation of Eq. 1 for every cell of broadcast parameter arrays (SI units).
 
     Parameters
@@ -149,6 +154,9 @@ def simulate_batch(inertia: ArrayLike, viscous_damping: ArrayLike, coulomb_frict
     progress : callable, optional
         Called with the fraction done (0..1), about every 1 % of the work; an exception it raises
         (a cancellation) stops the run.
+    amplitudes : int
+        Keep each cell's first this many half-cycle amplitudes (:attr:`BatchResult.amplitudes`; compiled
+        kernel only).
     kernel : {"compiled", "numpy"}
         ``compiled`` (default): :mod:`sdfric_ros.core.batch_compiled`, each cell by the scalar simulator's
         arithmetic in machine code (bit for bit the scalar trajectories); ``numpy``: the vectorised
@@ -179,10 +187,17 @@ def simulate_batch(inertia: ArrayLike, viscous_damping: ArrayLike, coulomb_frict
                              "or a longer sample period)")
     if kernel not in KERNELS:
         raise ParameterError(f"kernel = {kernel!r} is not one of {', '.join(KERNELS)}")
+    if isinstance(amplitudes, bool) or not isinstance(amplitudes, (int, np.integer)) or not 0 <= amplitudes <= 1000:
+        raise ParameterError(f"amplitudes = {amplitudes!r} is out of range: allowed an integer 0..1000")
+    if amplitudes and kernel != "compiled":
+        raise ParameterError(f"amplitudes = {amplitudes} needs kernel = 'compiled' (the numpy reference keeps none)")
     out = _Results(n_cells, n_max, columns["x"], columns["v"], record)
     if kernel == "compiled":
-        _run_compiled(columns, n_total, out, growth_factor, stop_growing, record, progress)
-        return out.result(shape)
+        amps = np.full((n_cells, int(amplitudes)), np.nan)
+        _run_compiled(columns, n_total, out, growth_factor, stop_growing, record, progress, amps)
+        result = out.result(shape)
+        result.amplitudes = amps.reshape(shape + (int(amplitudes),)) if amplitudes else None
+        return result
     cells = _ActiveCells(columns, n_total)
     clamp = bool(np.isfinite(columns["umax"]).any())
     step_report = max(1, n_max // 100)
@@ -217,7 +232,8 @@ def simulate_batch(inertia: ArrayLike, viscous_damping: ArrayLike, coulomb_frict
 
 
 def _run_compiled(columns: dict[str, np.ndarray], n_total: np.ndarray, out: "_Results", growth_factor: float,
-                  stop_growing: bool, record: bool, progress: Callable[[float], None] | None) -> None:
+                  stop_growing: bool, record: bool, progress: Callable[[float], None] | None,
+                  amps: np.ndarray) -> None:
     """Every cell through the compiled kernel, in about 100 slices of equal work (progress between them)."""
     from sdfric_ros.core.batch_compiled import run_cells
     whole, offset = delay_split_arrays(columns["delay"], columns["tau"])
@@ -232,7 +248,7 @@ def _run_compiled(columns: dict[str, np.ndarray], n_total: np.ndarray, out: "_Re
         run_cells(start, stop, columns["m"], columns["b"], columns["fc"], columns["tau"], columns["kp"], columns["x"],
                   columns["v"], columns["xd"], columns["umax"], columns["fs"], columns["kd"], whole, offset,
                   columns["q"], n_total, growth_factor, stop_growing, out.outcome, out.t_rest, out.x_final,
-                  out.v_final, out.n_done, out.n_rev, out.max_amp, xs, vs, record)
+                  out.v_final, out.n_done, out.n_rev, out.max_amp, xs, vs, record, amps)
         start = stop
         if progress is not None:
             progress(work[stop - 1] / total)

@@ -94,7 +94,7 @@ def _propagate(x: float, v: float, u: float, dt: float, m: float, b: float, fc: 
 
 @_jit
 def _cell(i, m, b, fc, tau, kp, x0, v0, xd, umax, fs, kd, whole, offset, q, n_total, growth_factor,
-          stop_growing, outcome, t_rest, x_final, v_final, n_done, n_rev, max_amp, xs, vs, record, ring):
+          stop_growing, outcome, t_rest, x_final, v_final, n_done, n_rev, max_amp, xs, vs, record, ring, amps):
     """One cell from sample 0 to its rest, growth, divergence or last sample; results written at index i."""
     x = x0[i]
     v = v0[i]
@@ -111,6 +111,11 @@ def _cell(i, m, b, fc, tau, kp, x0, v0, xd, umax, fs, kd, whole, offset, q, n_to
         ring[k] = 0.0
     first = abs(x - target) if v == 0.0 else math.nan
     amp = first
+    keep = amps.shape[1]  # the first half-cycle amplitudes kept (0: none)
+    kept = 0
+    if keep > 0 and v == 0.0:
+        amps[i, 0] = first
+        kept = 1
     tz = 0.0
     rev = 0
     prev = 0.0
@@ -174,6 +179,9 @@ def _cell(i, m, b, fc, tau, kp, x0, v0, xd, umax, fs, kd, whole, offset, q, n_to
             tz = t_j + te if piece == 0 else (t_j + off) + te  # the scalar simulator's event times
             if e == 1:
                 rev += 1
+            if kept < keep:
+                amps[i, kept] = a
+                kept += 1
             if math.isnan(first):
                 first = a
             elif a > growth_factor * first:
@@ -196,9 +204,13 @@ def _cell(i, m, b, fc, tau, kp, x0, v0, xd, umax, fs, kd, whole, offset, q, n_to
 @_jit
 def run_cells(start, stop, m, b, fc, tau, kp, x0, v0, xd, umax, fs, kd, whole, offset, q, n_total,
               growth_factor, stop_growing, outcome, t_rest, x_final, v_final, n_done, n_rev, max_amp, xs, vs,
-              record):
-    """Simulate cells ``start..stop-1`` (flat parameter columns; results written into the output arrays)."""
+              record, amps):
+    """Simulate cells ``start..stop-1`` (flat parameter columns; results written into the output arrays).
+
+    ``amps`` (cells x K, NaN-filled; K = 0 for none) receives each cell's first K half-cycle amplitudes
+    ``|x - x_d|`` at zero velocity, the initial one first when ``v0 = 0``.
+    """
     ring = np.zeros(int(whole[start:stop].max()) + 2 if stop > start else 2)
     for i in range(start, stop):
         _cell(i, m, b, fc, tau, kp, x0, v0, xd, umax, fs, kd, whole, offset, q, n_total, growth_factor,
-              stop_growing, outcome, t_rest, x_final, v_final, n_done, n_rev, max_amp, xs, vs, record, ring)
+              stop_growing, outcome, t_rest, x_final, v_final, n_done, n_rev, max_amp, xs, vs, record, ring, amps)
