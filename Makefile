@@ -55,6 +55,7 @@ figures: $(STAMP)
 	@mkdir -p docs/figures
 	cp $(OUT)/report/*.png docs/figures/
 	$(VENV)/bin/sdfric chart --kind delay --out docs/figures/chart_delay.png
+	$(VENV)/bin/sdfric chart --kind basin --tau 2e-3 --kp 0.5 --out docs/figures/basin_A.png
 	$(VENV)/bin/sdfric simulate --point A --fs 2.1e-2 --duration 2 --plot docs/figures/history_static_friction.png
 	$(VENV)/bin/sdfric simulate --point A --quantum 1.2272e-2 --duration 2 --plot docs/figures/history_quantum.png
 

@@ -51,12 +51,13 @@ def colour_fraction(png: Path, colour: str) -> float:
 #: The fill each chart kind must show: the stable region, or the simulated rest and growing cells.
 FILLS = {"dimensionless-frictionless": [figure.YELLOW], "dimensionless-friction": [figure.YELLOW],
          "dimensional": [figure.YELLOW], "simulated": [charts.SIM_COLOURS["rest"], charts.SIM_COLOURS["growing"]],
-         "delay": [figure.YELLOW]}
+         "delay": [figure.YELLOW], "basin": [charts.SIM_COLOURS["rest"], charts.SIM_COLOURS["growing"]]}
 
 
 @pytest.mark.parametrize("kind", KINDS)
 def test_every_kind_writes_png_and_svg_of_the_requested_size(kind: str, tmp_path: Path, capsys) -> None:
-    extra = {"simulated": ["--grid", "12", "--duration", "2"], "delay": ["--duration", "0.5"]}.get(kind, [])
+    extra = {"simulated": ["--grid", "12", "--duration", "2"], "delay": ["--duration", "0.5"],
+             "basin": ["--tau", "2e-3", "--kp", "0.5", "--grid", "12", "--duration", "2"]}.get(kind, [])
     png, svg = tmp_path / "c.png", tmp_path / "c.svg"
     assert main(["chart", "--kind", kind, "--out", str(png), "--width", "640", "--height", "480", *extra]) == 0
     assert main(["chart", "--kind", kind, "--out", str(svg), "--size", "900x500", *extra]) == 0
@@ -66,8 +67,8 @@ def test_every_kind_writes_png_and_svg_of_the_requested_size(kind: str, tmp_path
     w, h = svg_size_px(svg)
     assert (round(w), round(h)) == (900, 500)
     text = svg.read_text()
-    if kind == "simulated":  # the cells are rasterized into the SVG; the limits are vector paths
-        assert "<image" in text and text.count("<path") > 20
+    if kind in ("simulated", "basin"):  # the cells are rasterized into the SVG; the limits are vector paths
+        assert "<image" in text and text.count("<path") > (20 if kind == "simulated" else 5)
     else:
         assert f"fill: {figure.YELLOW}" in text
     assert f"wrote {png}" in capsys.readouterr().out
