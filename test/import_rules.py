@@ -1,8 +1,9 @@
 """The package's import rules and a checker for them (used by test_import_rules.py, and testable itself).
 
-Imports point one way: ``cli -> bench -> ros -> {bags, charts} -> core``.
-``core`` imports nothing of the package outside ``core`` and never rclpy or
-matplotlib; ``bags`` and ``charts`` never import each other; only ``ros/``
+Imports point one way: ``cli -> bench -> ros -> {bags, charts} -> core`` and ``cli -> sweep -> core``.
+``core`` imports nothing of the package outside ``core`` and never rclpy,
+matplotlib, dask, xarray or zarr (numba only in ``core.batch_compiled``, when a batch first runs);
+``sweep`` never imports ros, bags, charts nor matplotlib; ``bags`` and ``charts`` never import each other; only ``ros/``
 imports rclpy, and not ``ros/logic``, ``ros/monitor_logic`` nor ``ros/params``; nothing imports
 ``cli/``.
 
@@ -27,7 +28,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 PACKAGE = "sdfric_ros"
-SUBPACKAGES = ("core", "bags", "charts", "ros", "bench", "cli")
+SUBPACKAGES = ("core", "bags", "charts", "ros", "bench", "cli", "sweep")
 
 
 @dataclass(frozen=True)
@@ -40,12 +41,15 @@ class Rule:
 
 
 _ROS_ONLY = ("rclpy", "rosidl_runtime_py", "rclpy_message_converter")
+_DISTRIBUTED = ("dask", "distributed", "xarray", "zarr")
 RULES = (
     Rule("__init__", SUBPACKAGES, _ROS_ONLY + ("matplotlib", "numpy", "scipy")),
-    Rule("core", ("bags", "charts", "ros", "bench", "cli"), _ROS_ONLY + ("matplotlib", "rosbags", "mcap")),
-    Rule("bags", ("charts", "ros", "bench", "cli"), _ROS_ONLY + ("matplotlib",)),
-    Rule("charts", ("bags", "ros", "bench", "cli"), _ROS_ONLY),
-    Rule("ros", ("bench", "cli"), ()),
+    Rule("core", ("bags", "charts", "ros", "bench", "cli", "sweep"),
+         _ROS_ONLY + ("matplotlib", "rosbags", "mcap") + _DISTRIBUTED),
+    Rule("bags", ("charts", "ros", "bench", "cli", "sweep"), _ROS_ONLY + ("matplotlib",) + _DISTRIBUTED),
+    Rule("charts", ("bags", "ros", "bench", "cli", "sweep"), _ROS_ONLY + _DISTRIBUTED),
+    Rule("sweep", ("bags", "charts", "ros", "bench", "cli"), _ROS_ONLY + ("matplotlib",)),
+    Rule("ros", ("bench", "cli", "sweep"), _DISTRIBUTED),
     Rule("ros.logic", ("bench", "cli"), _ROS_ONLY + ("matplotlib",)),
     Rule("ros.params", ("bench", "cli"), _ROS_ONLY + ("matplotlib",)),
     Rule("ros.monitor_logic", ("bench", "cli"), _ROS_ONLY + ("matplotlib",)),

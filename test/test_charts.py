@@ -51,13 +51,26 @@ def colour_fraction(png: Path, colour: str) -> float:
 #: The fill each chart kind must show: the stable region, or the simulated rest and growing cells.
 FILLS = {"dimensionless-frictionless": [figure.YELLOW], "dimensionless-friction": [figure.YELLOW],
          "dimensional": [figure.YELLOW], "simulated": [charts.SIM_COLOURS["rest"], charts.SIM_COLOURS["growing"]],
-         "delay": [figure.YELLOW], "basin": [charts.SIM_COLOURS["rest"], charts.SIM_COLOURS["growing"]]}
+         "delay": [figure.YELLOW], "basin": [charts.SIM_COLOURS["rest"], charts.SIM_COLOURS["growing"]],
+         "robust": ["#006837", "#a50026"]}  # RdYlGn at P(rest) = 1 and 0
+
+
+def _robust_store(tmp_path: Path) -> Path:
+    from sdfric_ros.sweep import spec_from_mapping
+    from sdfric_ros.sweep.engine import run_in_process
+    spec = spec_from_mapping({"point": "A", "duration": 2.0, "draws": 4, "axes": {
+        "sample_period": {"log": [4e-4, 3e-3], "n": 8}, "kp": {"linear": [0.05, 1.2], "n": 8}},
+        "random": {"coulomb_friction": {"normal": {"rel_std": 0.2}}}})
+    run_in_process(spec, tmp_path / "robust.zarr")
+    return tmp_path / "robust.zarr"
 
 
 @pytest.mark.parametrize("kind", KINDS)
 def test_every_kind_writes_png_and_svg_of_the_requested_size(kind: str, tmp_path: Path, capsys) -> None:
     extra = {"simulated": ["--grid", "12", "--duration", "2"], "delay": ["--duration", "0.5"],
              "basin": ["--tau", "2e-3", "--kp", "0.5", "--grid", "12", "--duration", "2"]}.get(kind, [])
+    if kind == "robust":
+        extra = ["--from", str(_robust_store(tmp_path))]
     png, svg = tmp_path / "c.png", tmp_path / "c.svg"
     assert main(["chart", "--kind", kind, "--out", str(png), "--width", "640", "--height", "480", *extra]) == 0
     assert main(["chart", "--kind", kind, "--out", str(svg), "--size", "900x500", *extra]) == 0
@@ -67,7 +80,7 @@ def test_every_kind_writes_png_and_svg_of_the_requested_size(kind: str, tmp_path
     w, h = svg_size_px(svg)
     assert (round(w), round(h)) == (900, 500)
     text = svg.read_text()
-    if kind in ("simulated", "basin"):  # the cells are rasterized into the SVG; the limits are vector paths
+    if kind in ("simulated", "basin", "robust"):  # the cells are rasterized into the SVG; the limits are paths
         assert "<image" in text and text.count("<path") > (20 if kind == "simulated" else 5)
     else:
         assert f"fill: {figure.YELLOW}" in text

@@ -11,6 +11,7 @@ from pathlib import Path
 
 from sdfric_ros.charts import KINDS
 from sdfric_ros.cli.basin import add_basin_options, run_basin
+from sdfric_ros.cli.robust import add_robust_options, run_robust
 from sdfric_ros.cli.common import add_loop_options, add_size_options, config_from_args, figure_size, int_in, real
 from sdfric_ros.core.config import load_config
 from sdfric_ros.core.errors import ConfigError
@@ -27,6 +28,8 @@ def run_chart(args: argparse.Namespace) -> int:
     from sdfric_ros.charts.stability import make_chart
     if args.kind == "basin":
         return run_basin(args)
+    if args.kind == "robust":
+        return run_robust(args)
     width, height = figure_size(args)
     out = check_output(args.out or f"chart_{args.kind}.png")
     if args.csv:
@@ -69,7 +72,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--kind", choices=KINDS, required=True,
                    help="dimensionless-frictionless (Fig. 1), dimensionless-friction (Fig. 3), "
                         "dimensional (Fig. 4), simulated (exact batch simulation on a grid), delay (the limits "
-                        "for input delays 0, 0.25, 0.5, 1 tau), basin (the outcome over (x0, v0) at --tau, --kp)")
+                        "for input delays 0, 0.25, 0.5, 1 tau), basin (the outcome over (x0, v0) at --tau, --kp), "
+                        "robust (P(rest) of a sweep store, --from)")
     p.add_argument("--config", metavar="FILE", help="YAML configuration (default: config/paper.yaml)")
     p.add_argument("--out", metavar="FILE.png|.svg", help="output image (default chart_KIND.png)")
     p.add_argument("--csv", metavar="FILE", help="write the boundary curves, one column per curve (SI units)")
@@ -84,6 +88,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--kp-max", type=real("kp-max", low=0.0, low_open=True, high=1e6),
                    help="dimensional/simulated: largest gain [N m/rad] (default from the config's points)")
     add_basin_options(p)
+    add_robust_options(p)
     add_loop_options(p)
     add_size_options(p, 1000, 700)
     p.set_defaults(func=run_chart)

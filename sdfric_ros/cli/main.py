@@ -11,7 +11,7 @@ from __future__ import annotations
 import sys
 from typing import Sequence
 
-from sdfric_ros.cli import analysis, analyze, bench, chart, lifecycle, loop, param, simulate
+from sdfric_ros.cli import analysis, analyze, bench, chart, lifecycle, loop, param, simulate, sweep
 from sdfric_ros.cli.common import Parser
 from sdfric_ros.core.errors import SdfricError, exit_status, one_line
 
@@ -19,7 +19,7 @@ __all__ = ["PROG", "build_parser", "main"]
 
 PROG = "sdfric"
 #: The command groups, in the order ``sdfric --help`` lists them.
-COMMANDS = (analysis, simulate, chart, analyze, loop, param, lifecycle, bench)
+COMMANDS = (analysis, simulate, chart, sweep, analyze, loop, param, lifecycle, bench)
 
 
 def build_parser() -> Parser:
