@@ -22,7 +22,6 @@ from sdfric_ros.core.simulator import simulate
 from sdfric_ros.sweep import load_spec, plan_blocks, spec_from_mapping
 from sdfric_ros.sweep.blocks import ENVELOPES, cell_parameters, envelope_classes
 from sdfric_ros.sweep.engine import run_in_process, run_sweep
-from sdfric_ros.sweep.spec import SpecError
 from sdfric_ros.sweep.store import open_result
 
 REPO = Path(__file__).resolve().parents[1]

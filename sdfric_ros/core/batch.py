@@ -36,6 +36,7 @@ Examples
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 from typing import Callable
 
@@ -123,7 +124,7 @@ def simulate_batch(inertia: ArrayLike, viscous_damping: ArrayLike, coulomb_frict
                    position_quantum: ArrayLike = 0.0,
                    growth_factor: float = 1.02, stop_growing: bool = True, record: bool = False,
                    progress: Callable[[float], None] | None = None, kernel: str = "compiled",
-                   amplitudes: int = 0) -> BatchResult:
+                   amplitudes: int = 0, threads: int | None = None) -> BatchResult:
     """Exact simulation of Eq. 1 for every cell of broadcast parameter arrays (SI units).
 
     Parameters
@@ -157,6 +158,9 @@ def simulate_batch(inertia: ArrayLike, viscous_damping: ArrayLike, coulomb_frict
     amplitudes : int
         Keep each cell's first this many half-cycle amplitudes (:attr:`BatchResult.amplitudes`; compiled
         kernel only).
+    threads : int, optional
+        Threads of the compiled kernel (default: the cores; 1 where another layer parallelises, as the
+        sweep's Dask workers do).  The result is the same for any number.
     kernel : {"compiled", "numpy"}
         ``compiled`` (default): :mod:`sdfric_ros.core.batch_compiled`, each cell by the scalar simulator's
         arithmetic in machine code (bit for bit the scalar trajectories); ``numpy``: the vectorised
@@ -194,7 +198,8 @@ def simulate_batch(inertia: ArrayLike, viscous_damping: ArrayLike, coulomb_frict
     out = _Results(n_cells, n_max, columns["x"], columns["v"], record)
     if kernel == "compiled":
         amps = np.full((n_cells, int(amplitudes)), np.nan)
-        _run_compiled(columns, n_total, out, growth_factor, stop_growing, record, progress, amps)
+        _run_compiled(columns, n_total, out, growth_factor, stop_growing, record, progress, amps,
+                      _threads(threads, n_cells))
         result = out.result(shape)
         result.amplitudes = amps.reshape(shape + (int(amplitudes),)) if amplitudes else None
         return result
@@ -233,27 +238,56 @@ def simulate_batch(inertia: ArrayLike, viscous_damping: ArrayLike, coulomb_frict
 
 def _run_compiled(columns: dict[str, np.ndarray], n_total: np.ndarray, out: "_Results", growth_factor: float,
                   stop_growing: bool, record: bool, progress: Callable[[float], None] | None,
-                  amps: np.ndarray) -> None:
-    """Every cell through the compiled kernel, in about 100 slices of equal work (progress between them)."""
+                  amps: np.ndarray, threads: int) -> None:
+    """Every cell through the compiled kernel, in about 100 slices of equal work on ``threads`` threads (the
+    kernel releases the GIL; slices write disjoint cells, so the result does not depend on the threads).
+    Progress is reported as the slices finish, in order; an exception from it cancels the slices not begun."""
     from sdfric_ros.core.batch_compiled import run_cells
     whole, offset = delay_split_arrays(columns["delay"], columns["tau"])
     work = np.cumsum(n_total, dtype=float)
     total = float(work[-1]) if work.size else 0.0
-    slices = np.searchsorted(work, np.linspace(0.0, total, 101)[1:], side="left") + 1 if total else np.zeros(0, int)
+    ends = np.searchsorted(work, np.linspace(0.0, total, 101)[1:], side="left") + 1 if total else np.zeros(0, int)
+    ends = np.unique(np.minimum(ends, n_total.size)).tolist()
+    slices = list(zip([0] + ends[:-1], ends))
     empty = np.empty((0, 0))
     xs = out.xs if record else empty
     vs = out.vs if record else empty
-    start = 0
-    for stop in np.unique(np.minimum(slices, n_total.size)).tolist():
+
+    def run(start: int, stop: int) -> None:
         run_cells(start, stop, columns["m"], columns["b"], columns["fc"], columns["tau"], columns["kp"], columns["x"],
                   columns["v"], columns["xd"], columns["umax"], columns["fs"], columns["kd"], whole, offset,
                   columns["q"], n_total, growth_factor, stop_growing, out.outcome, out.t_rest, out.x_final,
                   out.v_final, out.n_done, out.n_rev, out.max_amp, xs, vs, record, amps)
-        start = stop
+
+    def done(stop: int) -> None:
         if progress is not None:
             progress(work[stop - 1] / total)
+    if threads <= 1 or len(slices) <= 1:
+        for start, stop in slices:
+            run(start, stop)
+            done(stop)
+    else:
+        from concurrent.futures import ThreadPoolExecutor
+        pool = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="sdfric-batch")
+        futures = [pool.submit(run, start, stop) for start, stop in slices]
+        try:
+            for future, (_, stop) in zip(futures, slices):
+                future.result()
+                done(stop)
+        finally:
+            for future in futures:
+                future.cancel()
+            pool.shutdown(wait=True)
     if progress is not None:
         progress(1.0)
+
+
+def _threads(threads: int | None, n_cells: int) -> int:
+    if threads is None:
+        return max(1, min(os.cpu_count() or 1, n_cells // 64 or 1))  # small batches: one thread
+    if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or not 1 <= threads <= 1024:
+        raise ParameterError(f"threads = {threads!r} is out of range: allowed an integer 1..1024")
+    return int(threads)
 
 
 def _quantize(x: np.ndarray, q: np.ndarray) -> np.ndarray:

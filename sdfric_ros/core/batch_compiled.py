@@ -26,6 +26,7 @@ _DIVERGED = 1e100  # simulator.DIVERGED
 _SERIES_BELOW = 1.0  # exponential._SERIES_BELOW
 
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+_inline = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 
 
 @_jit
@@ -35,6 +36,10 @@ def _phi1(z: float) -> float:
     return -math.expm1(-z) / z
 
 
+#: ``-1.0 / (k + 3)``, k = 0..61: the ratios of phi2's series, the same doubles the scalar code divides out.
+_PHI2_RATIO = np.array([-1.0 / (k + 3) for k in range(62)])
+
+
 @_jit
 def _phi2(z: float) -> float:
     if z < _SERIES_BELOW:  # exponential._series(z, 0.5, lambda k: -1.0 / (k + 3))
@@ -42,7 +47,7 @@ def _phi2(z: float) -> float:
         term = 0.5
         k = 0
         while True:
-            term *= (-1.0 / (k + 3)) * z
+            term *= _PHI2_RATIO[k] * z
             k += 1
             if abs(term) <= 1e-17 * abs(total) or k > 60:
                 return total + term
@@ -51,16 +56,34 @@ def _phi2(z: float) -> float:
 
 
 @_jit
-def _slip(x: float, v: float, force: float, dt: float, m: float, b: float) -> tuple[float, float]:
+def _coefficients(dt: float, m: float, b: float) -> tuple[float, float, float]:
+    """(phi1(z), phi2(z), e^{-z}) with z = b dt / m: slip._coefficients."""
     z = b * dt / m
-    e1 = _phi1(z)
-    e2 = _phi2(z)
-    decay = math.exp(-z)
+    return _phi1(z), _phi2(z), math.exp(-z)
+
+
+@_jit
+def _edge(dt: float, m: float, b: float) -> float:
+    """``expm1(b dt / m) (1 + 1e-9)``: above it, ``-v b / force`` means no zero velocity within dt."""
+    if b <= 0.0:
+        return math.inf
+    return math.expm1(b * dt / m) * (1.0 + 1e-9)
+
+
+@_inline
+def _slip_with(x: float, v: float, force: float, dt: float, m: float, e1: float, e2: float, decay: float
+               ) -> tuple[float, float]:
     a = force / m
     return x + (v * e1 + a * dt * e2) * dt, v * decay + a * dt * e1
 
 
 @_jit
+def _slip(x: float, v: float, force: float, dt: float, m: float, b: float) -> tuple[float, float]:
+    e1, e2, decay = _coefficients(dt, m, b)
+    return _slip_with(x, v, force, dt, m, e1, e2, decay)
+
+
+@_inline
 def _time_to_zero_velocity(v: float, force: float, m: float, b: float) -> float:
     if force * v >= 0.0:
         return math.inf
@@ -69,10 +92,16 @@ def _time_to_zero_velocity(v: float, force: float, m: float, b: float) -> float:
     return -v * m / force
 
 
-@_jit
-def _propagate(x: float, v: float, u: float, dt: float, m: float, b: float, fc: float, fs: float
-               ) -> tuple[float, float, int, float, float]:
-    """slip.propagate: ``(x, v, event, t_event, x_event)``; event 0 none, 1 reversal, 2 stick."""
+@_inline
+def _propagate(x: float, v: float, u: float, dt: float, m: float, b: float, fc: float, fs: float,
+               e1: float, e2: float, decay: float, edge: float) -> tuple[float, float, int, float, float]:
+    """slip.propagate: ``(x, v, event, t_event, x_event)``; event 0 none, 1 reversal, 2 stick.
+
+    ``e1, e2, decay`` are :func:`_coefficients` of ``dt`` (the same for every whole interval of a cell,
+    computed once, as the scalar simulator's cache does).  ``edge`` is ``expm1(b dt / m) (1 + 1e-9)``:
+    where ``-v b / force`` is above it, ``log1p`` of it is surely above ``b dt / m`` -- the velocity cannot
+    reach zero inside ``dt`` -- and the logarithm is not needed for the scalar simulator's verdict
+    ``t_zero >= dt`` (rounding errors are 1e-16, the margin 1e-9)."""
     if v == 0.0:
         if abs(u) <= fs:
             return x, 0.0, 0, math.inf, math.nan
@@ -80,9 +109,14 @@ def _propagate(x: float, v: float, u: float, dt: float, m: float, b: float, fc: 
     else:
         s = 1.0 if v > 0.0 else -1.0
     force = u - fc * s
-    t_zero = _time_to_zero_velocity(v, force, m, b) if v != 0.0 else math.inf
+    if v == 0.0 or force * v >= 0.0:
+        t_zero = math.inf
+    elif b > 0.0 and -v * b / force > edge:
+        t_zero = math.inf  # surely >= dt (see above)
+    else:
+        t_zero = _time_to_zero_velocity(v, force, m, b)
     if t_zero >= dt:
-        x, v = _slip(x, v, force, dt, m, b)
+        x, v = _slip_with(x, v, force, dt, m, e1, e2, decay)
         return x, v, 0, math.inf, math.nan
     x_zero, _ = _slip(x, v, force, t_zero, m, b)
     if abs(u) <= fs:
@@ -92,113 +126,38 @@ def _propagate(x: float, v: float, u: float, dt: float, m: float, b: float, fc: 
     return x, v, 1, t_zero, x_zero
 
 
+#: Cells stepped side by side by :func:`run_cells`.
+LANES = 16
+#: Per-cell state columns of :func:`run_cells` (float): x, v, first amplitude, largest amplitude, last zero-velocity
+#: time, previous seen position, then the interval coefficients (whole, before and after the delayed switch).
+_X, _V, _FIRST, _AMP, _TZ, _PREV = range(6)
+_C1, _C2, _C3, _CE, _O1, _O2, _O3, _OE, _R1, _R2, _R3, _RE = range(6, 18)
+_FLOATS = 18
+#: (int): outcome so far, reversals, amplitudes kept.
+_CODE, _REV, _KEPT = range(3)
+
+
 @_jit
-def _cell(i, m, b, fc, tau, kp, x0, v0, xd, umax, fs, kd, whole, offset, q, n_total, growth_factor,
-          stop_growing, outcome, t_rest, x_final, v_final, n_done, n_rev, max_amp, xs, vs, record, ring, amps):
-    """One cell from sample 0 to its rest, growth, divergence or last sample; results written at index i."""
-    x = x0[i]
-    v = v0[i]
-    target = xd[i]
-    gain, dgain, period, limit = kp[i], kd[i], tau[i], umax[i]
-    mi, bi, fci, fsi, qi = m[i], b[i], fc[i], fs[i], q[i]
-    n = n_total[i]
-    nd = whole[i]
-    off = offset[i]
-    delayed = nd > 0 or off > 0.0
-    pd = dgain != 0.0
-    width = nd + 2
-    for k in range(width):
-        ring[k] = 0.0
-    first = abs(x - target) if v == 0.0 else math.nan
-    amp = first
-    keep = amps.shape[1]  # the first half-cycle amplitudes kept (0: none)
-    kept = 0
-    if keep > 0 and v == 0.0:
+def _start(li, i, m, b, tau, x0, v0, xd, whole, offset, ring, fstate, istate, amps):
+    """The state of cell i (row li) before sample 0."""
+    x, v = x0[i], v0[i]
+    first = abs(x - xd[i]) if v == 0.0 else math.nan
+    fstate[li, _X], fstate[li, _V], fstate[li, _FIRST], fstate[li, _AMP] = x, v, first, first
+    fstate[li, _TZ], fstate[li, _PREV] = 0.0, 0.0
+    period, off, mi, bi = tau[i], offset[i], m[i], b[i]
+    # the whole interval's coefficients once (the scalar simulator's cache), and the delayed loop's two pieces'
+    fstate[li, _C1], fstate[li, _C2], fstate[li, _C3] = _coefficients(period, mi, bi)
+    fstate[li, _CE] = _edge(period, mi, bi)
+    fstate[li, _O1], fstate[li, _O2], fstate[li, _O3] = _coefficients(off, mi, bi)
+    fstate[li, _OE] = _edge(off, mi, bi)
+    fstate[li, _R1], fstate[li, _R2], fstate[li, _R3] = _coefficients(period - off, mi, bi)
+    fstate[li, _RE] = _edge(period - off, mi, bi)
+    for k in range(whole[i] + 2):
+        ring[li, k] = 0.0
+    istate[li, _CODE], istate[li, _REV], istate[li, _KEPT] = UNDECIDED, 0, 0
+    if amps.shape[1] > 0 and v == 0.0:
         amps[i, 0] = first
-        kept = 1
-    tz = 0.0
-    rev = 0
-    prev = 0.0
-    code = UNDECIDED
-    done = n
-    for j in range(n):
-        seen = x if qi == 0.0 else qi * np.floor(x / qi + 0.5)  # np.floor: a float (math.floor is int64 here)
-        u = -gain * (seen - target)
-        moved = False
-        if pd and j > 0:
-            u -= dgain * (seen - prev) / period
-            moved = seen != prev
-        prev = seen
-        if u > limit:
-            u = limit
-        elif u < -limit:
-            u = -limit
-        if delayed:
-            ring[j % width] = u
-        if record:
-            xs[i, j] = x
-            vs[i, j] = v
-        rest = v == 0.0 and abs(u) <= fsi and not moved
-        if rest and delayed:  # every command still to act within +-fS
-            acting = nd + (1 if off > 0.0 else 0)
-            for age in range(acting + 1):
-                if abs(ring[(j - age) % width]) > fsi:
-                    rest = False
-                    break
-        if rest or j >= n - 1:
-            if rest:
-                code = REST
-                t_rest[i] = tz
-                if record:
-                    for jj in range(j, n):
-                        xs[i, jj] = x
-                        vs[i, jj] = 0.0
-            done = j + 1
-            break
-        t_j = j * period
-        if not delayed:
-            x, v, ev, t_ev, x_ev = _propagate(x, v, u, period, mi, bi, fci, fsi)
-            ev2, t_ev2, x_ev2 = 0, math.inf, math.nan
-        else:
-            before = ring[(j - nd - 1) % width]
-            after = ring[(j - nd) % width]
-            ev, t_ev, x_ev = 0, math.inf, math.nan
-            if off > 0.0:
-                x, v, ev, t_ev, x_ev = _propagate(x, v, before, off, mi, bi, fci, fsi)
-            x, v, ev2, t_ev2, x_ev2 = _propagate(x, v, after, period - off, mi, bi, fci, fsi)
-        if not (abs(x) <= _DIVERGED and abs(v) <= _DIVERGED):
-            code = GROWING
-            done = j + 1
-            break
-        grows = False
-        for piece in range(2):
-            e, te, xe = (ev, t_ev, x_ev) if piece == 0 else (ev2, t_ev2, x_ev2)
-            if e == 0:
-                continue
-            a = abs(xe - target)
-            tz = t_j + te if piece == 0 else (t_j + off) + te  # the scalar simulator's event times
-            if e == 1:
-                rev += 1
-            if kept < keep:
-                amps[i, kept] = a
-                kept += 1
-            if math.isnan(first):
-                first = a
-            elif a > growth_factor * first:
-                grows = True
-            if not a <= amp:  # np.fmax: a NaN running maximum takes a
-                amp = a
-        if grows:
-            code = GROWING
-            if stop_growing:
-                done = min(j + 2, n)
-                break
-    outcome[i] = code
-    x_final[i] = x
-    v_final[i] = v
-    n_done[i] = done
-    n_rev[i] = rev
-    max_amp[i] = amp
+        istate[li, _KEPT] = 1
 
 
 @_jit
@@ -207,10 +166,129 @@ def run_cells(start, stop, m, b, fc, tau, kp, x0, v0, xd, umax, fs, kd, whole, o
               record, amps):
     """Simulate cells ``start..stop-1`` (flat parameter columns; results written into the output arrays).
 
-    ``amps`` (cells x K, NaN-filled; K = 0 for none) receives each cell's first K half-cycle amplitudes
-    ``|x - x_d|`` at zero velocity, the initial one first when ``v0 = 0``.
+    :data:`LANES` cells at a time, one sample of each in turn: their steps are independent, so the processor
+    overlaps them (one cell alone is a chain of dependent divisions and multiplications), and a few lanes
+    keep the branches predictable (every cell's own pattern); a finished cell's lane takes the next cell.
+    The state lives in 2-D arrays indexed directly (a row view would cost two atomic reference counts per
+    step).  ``amps`` (cells x K, NaN-filled; K = 0 for none) receives each cell's first K half-cycle
+    amplitudes ``|x - x_d|`` at zero velocity, the initial one first when ``v0 = 0``.
     """
-    ring = np.zeros(int(whole[start:stop].max()) + 2 if stop > start else 2)
-    for i in range(start, stop):
-        _cell(i, m, b, fc, tau, kp, x0, v0, xd, umax, fs, kd, whole, offset, q, n_total, growth_factor,
-              stop_growing, outcome, t_rest, x_final, v_final, n_done, n_rev, max_amp, xs, vs, record, ring, amps)
+    cells = stop - start
+    if cells <= 0:
+        return
+    lanes = min(LANES, cells)
+    ring = np.zeros((lanes, int(whole[start:stop].max()) + 2))
+    fstate = np.empty((lanes, _FLOATS))
+    istate = np.empty((lanes, 3), dtype=np.int64)
+    cell = np.empty(lanes, dtype=np.int64)  # the cell in each lane
+    sample = np.zeros(lanes, dtype=np.int64)  # and its next sample j
+    for li in range(lanes):
+        cell[li] = start + li
+        _start(li, start + li, m, b, tau, x0, v0, xd, whole, offset, ring, fstate, istate, amps)
+    following = start + lanes  # the next cell to enter a lane
+    busy = lanes
+    while busy > 0:
+        for li in range(lanes):  # sample j of the lane's cell i, then its interval: the scalar simulator's body
+            i = cell[li]
+            if i < 0:
+                continue
+            j = sample[li]
+            x, v = fstate[li, _X], fstate[li, _V]
+            target, period, qi, fsi, n = xd[i], tau[i], q[i], fs[i], n_total[i]
+            nd, off = whole[i], offset[i]
+            delayed = nd > 0 or off > 0.0
+            width = nd + 2
+            seen = x if qi == 0.0 else qi * np.floor(x / qi + 0.5)  # np.floor: a float (math.floor: int64)
+            u = -kp[i] * (seen - target)
+            moved = False
+            if kd[i] != 0.0 and j > 0:
+                u -= kd[i] * (seen - fstate[li, _PREV]) / period
+                moved = seen != fstate[li, _PREV]
+            fstate[li, _PREV] = seen
+            limit = umax[i]
+            if u > limit:
+                u = limit
+            elif u < -limit:
+                u = -limit
+            if delayed:
+                ring[li, j % width] = u
+            if record:
+                xs[i, j] = x
+                vs[i, j] = v
+            rest = v == 0.0 and abs(u) <= fsi and not moved
+            if rest and delayed:  # every command still to act within +-fS
+                for age in range(nd + (1 if off > 0.0 else 0) + 1):
+                    if abs(ring[li, (j - age) % width]) > fsi:
+                        rest = False
+                        break
+            done = -1
+            if rest or j >= n - 1:
+                if rest:
+                    istate[li, _CODE] = REST
+                    t_rest[i] = fstate[li, _TZ]
+                    if record:
+                        for jj in range(j, n):
+                            xs[i, jj] = x
+                            vs[i, jj] = 0.0
+                done = j + 1
+            else:
+                mi, bi, fci = m[i], b[i], fc[i]
+                ev, t_ev, x_ev = 0, math.inf, math.nan
+                if not delayed:
+                    x, v, ev, t_ev, x_ev = _propagate(x, v, u, period, mi, bi, fci, fsi, fstate[li, _C1],
+                                                      fstate[li, _C2], fstate[li, _C3], fstate[li, _CE])
+                    ev2, t_ev2, x_ev2 = 0, math.inf, math.nan
+                else:
+                    before = ring[li, (j - nd - 1) % width]
+                    after = ring[li, (j - nd) % width]
+                    if off > 0.0:
+                        x, v, ev, t_ev, x_ev = _propagate(x, v, before, off, mi, bi, fci, fsi, fstate[li, _O1],
+                                                          fstate[li, _O2], fstate[li, _O3], fstate[li, _OE])
+                    x, v, ev2, t_ev2, x_ev2 = _propagate(x, v, after, period - off, mi, bi, fci, fsi, fstate[li, _R1],
+                                                         fstate[li, _R2], fstate[li, _R3], fstate[li, _RE])
+                if not (abs(x) <= _DIVERGED and abs(v) <= _DIVERGED):
+                    istate[li, _CODE] = GROWING
+                    done = j + 1
+                elif ev != 0 or ev2 != 0:  # a zero-velocity event inside the interval
+                    t_j = j * period
+                    grows = False
+                    for piece in range(2):
+                        e, te, xe = (ev, t_ev, x_ev) if piece == 0 else (ev2, t_ev2, x_ev2)
+                        if e == 0:
+                            continue
+                        a = abs(xe - target)
+                        fstate[li, _TZ] = t_j + te if piece == 0 else (t_j + off) + te  # the scalar simulator's times
+                        if e == 1:
+                            istate[li, _REV] += 1
+                        n_amps = istate[li, _KEPT]
+                        if n_amps < amps.shape[1]:
+                            amps[i, n_amps] = a
+                            istate[li, _KEPT] = n_amps + 1
+                        if math.isnan(fstate[li, _FIRST]):
+                            fstate[li, _FIRST] = a
+                        elif a > growth_factor * fstate[li, _FIRST]:
+                            grows = True
+                        if not a <= fstate[li, _AMP]:  # np.fmax: a NaN running maximum takes a
+                            fstate[li, _AMP] = a
+                    if grows:
+                        istate[li, _CODE] = GROWING
+                        if stop_growing:
+                            done = min(j + 2, n)
+            fstate[li, _X], fstate[li, _V] = x, v
+            sample[li] = j + 1
+            if done < 0:
+                continue
+            outcome[i] = istate[li, _CODE]
+            x_final[i] = x
+            v_final[i] = v
+            n_done[i] = done
+            n_rev[i] = istate[li, _REV]
+            max_amp[i] = fstate[li, _AMP]
+            if following < stop:  # the lane takes the next cell
+                cell[li] = following
+                sample[li] = 0
+                _start(li, following, m, b, tau, x0, v0, xd, whole, offset, ring, fstate, istate, amps)
+                following += 1
+            else:
+                cell[li] = -1
+                busy -= 1

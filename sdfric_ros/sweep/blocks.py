@@ -106,7 +106,7 @@ def compute_block(spec: SweepSpec, plan: BlockPlan, block: int) -> dict[str, np.
                          p["initial_position"], p["initial_velocity"], duration=spec.duration,
                          setpoint=p["setpoint"], max_effort=p["max_effort"], static_friction=p["static_friction"],
                          kd=p["kd"], input_delay=p["input_delay"], position_quantum=p["position_quantum"],
-                         amplitudes=KEPT_AMPLITUDES)
+                         amplitudes=KEPT_AMPLITUDES, threads=1)  # Dask runs the blocks in parallel
     outcome = np.broadcast_to(res.outcome, full)
     count = np.stack([(outcome == code).sum(axis=1) for code in (REST, GROWING, UNDECIDED)], axis=1)
     t_rest = np.broadcast_to(res.t_rest, full)
