@@ -40,6 +40,7 @@ bench: $(STAMP)
 	$(VENV)/bin/sdfric bench bag --repeat 2 --markdown BENCHMARKS.md
 	$(VENV)/bin/sdfric bench extensions --markdown BENCHMARKS.md
 	$(VENV)/bin/sdfric bench estimator --markdown BENCHMARKS.md
+	$(VENV)/bin/sdfric bench sweep --markdown BENCHMARKS.md
 
 # the ROS suites (about 25 minutes: signals under load, a 1,000,000-sample soak, 10 minutes realtime)
 bench-ros: $(STAMP)
@@ -56,6 +57,9 @@ figures: $(STAMP)
 	cp $(OUT)/report/*.png docs/figures/
 	$(VENV)/bin/sdfric chart --kind delay --out docs/figures/chart_delay.png
 	$(VENV)/bin/sdfric chart --kind basin --tau 2e-3 --kp 0.5 --out docs/figures/basin_A.png
+	rm -rf $(OUT)/sweep_robust.zarr
+	$(VENV)/bin/sdfric sweep config/sweep_robust.yaml --out $(OUT)/sweep_robust.zarr
+	$(VENV)/bin/sdfric chart --kind robust --from $(OUT)/sweep_robust.zarr --out docs/figures/robust_A.png
 	$(VENV)/bin/sdfric simulate --point A --fs 2.1e-2 --duration 2 --plot docs/figures/history_static_friction.png
 	$(VENV)/bin/sdfric simulate --point A --quantum 1.2272e-2 --duration 2 --plot docs/figures/history_quantum.png
 

@@ -106,3 +106,12 @@ def test_the_first_half_cycle_amplitudes_are_the_scalar_runs_extrema():
         assert np.array_equal(got[:k], expect[:k]) and np.all(np.isnan(got[k:])), i
     with pytest.raises(ParameterError, match="amplitudes = 3 needs kernel"):
         _batch(cells, 1.0, amplitudes=3, kernel="numpy")
+
+
+def test_any_number_of_threads_gives_the_same_result():
+    cells = _random_cells(17, 500)
+    one, two = _batch(cells, 1.0, threads=1), _batch(cells, 1.0, threads=2)
+    for name in ("outcome", "t_rest", "x_final", "v_final", "n_samples", "n_reversals", "max_amplitude"):
+        assert np.array_equal(getattr(one, name), getattr(two, name), equal_nan=name != "outcome"), name
+    with pytest.raises(ParameterError, match="threads = 0 is out of range"):
+        _batch(cells, 1.0, threads=0)

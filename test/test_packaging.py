@@ -16,10 +16,12 @@ PROVIDED_BY = {
     "sensor_msgs": "sensor_msgs", "rosgraph_msgs": "rosgraph_msgs", "diagnostic_msgs": "diagnostic_msgs",
     "launch": "launch", "launch_ros": "launch_ros",
     "numpy": "python3-numpy", "scipy": "python3-scipy", "matplotlib": "python3-matplotlib", "yaml": "python3-yaml",
+    "numba": "python3-numba",
 }
 #: Imports with no rosdep key, optional at run time, each with a one-line error naming how to install it
-#: (zstd and lz4 bag chunks; rosbags only for ``sdfric bench bag``'s comparison).
-OPTIONAL = {"zstandard", "lz4", "rosbags"}
+#: (zstd and lz4 bag chunks; rosbags only for ``sdfric bench bag``'s comparison; dask, xarray and zarr only for
+#: ``sdfric sweep`` and its chart).
+OPTIONAL = {"zstandard", "lz4", "rosbags", "dask", "distributed", "xarray", "zarr"}
 
 
 def _imports() -> set[str]:
@@ -64,8 +66,10 @@ def test_package_xml_is_format_3_ament_python_with_pytest():
 #: What ros/rosdistro says at commit 8468e88ccd523427f9131e39d2af0938f1c298b2 (2026-08-22), read from
 #: rosdep/python.yaml, rosdep/base.yaml and jazzy/distribution.yaml.  Re-check against a checkout of your own
 #: with ``SDFRIC_ROSDISTRO=/path/to/rosdistro pytest test/test_packaging.py``.
-ROSDEP_KEYS = {"python3-numpy", "python3-scipy", "python3-matplotlib", "python3-yaml", "python3-pytest"}
-NOT_ROSDEP_KEYS = {"python3-zstandard", "python3-mcap", "python3-lz4", "python3-rosbags", "python3-mcap-ros2"}
+ROSDEP_KEYS = {"python3-numpy", "python3-scipy", "python3-matplotlib", "python3-yaml", "python3-pytest",
+               "python3-numba"}
+NOT_ROSDEP_KEYS = {"python3-zstandard", "python3-mcap", "python3-lz4", "python3-rosbags", "python3-mcap-ros2",
+                   "python3-dask", "python3-distributed", "python3-xarray", "python3-zarr"}
 JAZZY_PACKAGES = {"rclpy", "rcl_interfaces", "lifecycle_msgs", "builtin_interfaces", "std_msgs", "std_srvs",
                   "sensor_msgs", "rosgraph_msgs", "diagnostic_msgs", "launch", "launch_ros"}
 

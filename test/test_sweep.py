@@ -304,3 +304,19 @@ def test_the_robust_chart_draws_a_store(tmp_path, capsys):
     header = csv.read_text().splitlines()[0]
     assert "kp_frictionless_Nm_per_rad" in header and "kp_eq24_Nm_per_rad" in header  # no delay: Eq. 24 applies
     assert "P(rest) >= 99 %" in capsys.readouterr().out
+
+
+def test_missing_sweep_dependencies_are_one_line(tmp_path):
+    """A ROS 2 install may lack dask/xarray/zarr (no rosdep keys): one line naming the pip command."""
+    spec = _write(tmp_path, SMALL)
+    code = ("import sys; sys.modules['distributed'] = None; sys.modules['xarray'] = None\n"
+            "from sdfric_ros.cli.main import main\n"
+            f"sys.exit(main(['sweep', {str(spec)!r}, '--out', {str(tmp_path / 'x.zarr')!r}]))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 1 and out.stderr.count("\n") == 1, out.stderr
+    assert "sweeps need distributed, xarray (not installed): pip install 'dask[distributed]' xarray zarr" in out.stderr
+    code = ("import sys; sys.modules['numba'] = None\n"
+            "from sdfric_ros.cli.main import main\n"
+            "sys.exit(main(['chart', '--kind', 'simulated', '--grid', '4', '--out', " + repr(str(tmp_path / 'c.png')) + "]))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 1 and "needs numba" in out.stderr and "Traceback" not in out.stderr, out.stderr

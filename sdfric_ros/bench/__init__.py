@@ -9,6 +9,7 @@
 ``realtime``  10 minutes in realtime at tau = 1 ms
 ``disk``   the recorder at 10x the loop's rate onto a throttled disk
 ``extensions``  delay, PD, static friction, quantum: exact vs solve_ivp, the chart with all vs none
+``sweep``  the compiled kernel vs numpy vs scalar; Dask on 1 and 2 workers; the 1000 x 1000 grid
 ``estimator``  accuracy of class, r, fC, t_rest and of the identified m, b, fC against noise and encoders
 """
 
@@ -31,6 +32,8 @@ SUITES: dict[str, tuple[str, str, str]] = {
     "disk": ("disk", "bench_disk", "Recorder onto a throttled disk (`sdfric bench disk`)"),
     "extensions": ("extensions", "bench_extensions", "Loop extensions: exact vs solve_ivp, chart with all vs none "
                    "(`sdfric bench extensions`)"),
+    "sweep": ("sweep", "bench_sweep", "Sweeps: compiled kernel vs numpy vs scalar, Dask on 1 and 2 workers "
+              "(`sdfric bench sweep`)"),
     "estimator": ("estimator", "bench_estimator", "Envelope estimator and identification on drive-like data "
                   "(`sdfric bench estimator`)"),
 }

@@ -116,7 +116,8 @@ def bench_extensions(repeat: int, *, duration: float = 5.0, grid: int = 200, cha
         "frictionless limit from the augmented map's eigenvalues at every period.",
         "",
         "With a delay every sampling interval is two closed-form pieces (the command switches inside it) and the "
-        "delay slows the decay, so more intervals are integrated; the numpy kernel's per-interval cost doubles "
-        "with it. The 2x target for the chart is not met by this kernel.",
+        "delay slows the decay, so more intervals are integrated. Target: the batch simulation of the chart with "
+        f"all four extensions within 2x the plain one: {'met' if t_ext <= 2 * t_plain else 'NOT met'} "
+        f"({t_ext / t_plain:.2f}x, the compiled kernel; `sdfric bench sweep` has the numpy reference's ratio).",
     ]
     return "\n".join(lines)

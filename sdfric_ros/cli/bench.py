@@ -37,7 +37,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "batch vs scalar simulator; bag: bag record/analyze throughput vs rosbags; "
                    "ros: the node loop vs raw rclpy; signals: 20 SIGINT + 20 SIGTERM per node under load; soak: "
                    "1,000,000 lockstep samples; realtime: 10 minutes at tau = 1 ms; disk: the recorder at 10x the "
-                   "loop's rate onto a throttled disk; estimator: accuracy of the envelope estimator and the identification "
+                   "loop's rate onto a throttled disk; sweep: the compiled kernel vs numpy vs scalar, Dask on 1 and 2 "
+                   "workers, the 1000 x 1000 grid; estimator: accuracy of the envelope estimator and the identification "
                    "against noise and encoders")
     p.add_argument("--markdown", metavar="FILE", help="replace this benchmark's section in FILE")
     p.add_argument("--repeat", type=int_in("repeat", 1, 100), default=3, help="best of N runs (sim, chart, bag) or N rounds (ros); the long suites run once [default 3]")

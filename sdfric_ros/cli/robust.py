@@ -22,8 +22,10 @@ def run_robust(args: argparse.Namespace) -> int:
     from sdfric_ros.charts.figure import check_output, save_figure
     from sdfric_ros.charts.robust import chart_robust, nominal_from_spec
     from sdfric_ros.sweep.store import open_result
+    from sdfric_ros.sweep import require_dependencies
     if not args.store:
         raise UsageError("--kind robust needs --from DIR.zarr (a store written by sdfric sweep)")
+    require_dependencies()
     width, height = figure_size(args)
     out = check_output(args.out or "chart_robust.png")
     if args.csv:

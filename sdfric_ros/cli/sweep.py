@@ -18,6 +18,7 @@ __all__ = ["register"]
 
 
 def run_sweep_command(args: argparse.Namespace) -> int:
+    from sdfric_ros.sweep import require_dependencies
     from sdfric_ros.sweep.blocks import plan_blocks
     from sdfric_ros.sweep.engine import run_in_process, run_sweep
     from sdfric_ros.sweep.spec import load_spec
@@ -27,6 +28,7 @@ def run_sweep_command(args: argparse.Namespace) -> int:
     if args.in_process and args.scheduler:
         raise UsageError("--in-process and --scheduler exclude each other")
     spec = load_spec(args.spec)
+    require_dependencies()
     out = args.out or os.path.splitext(os.path.basename(args.spec))[0] + ".zarr"
     plan = plan_blocks(spec)
     cells = 1

@@ -44,7 +44,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from sdfric_ros.core.contracts import Outcome
-from sdfric_ros.core.errors import ParameterError
+from sdfric_ros.core.errors import ParameterError, RuntimeFailure
 from sdfric_ros.core.parameters import check_real, delay_split_arrays
 from sdfric_ros.core.simulator import DIVERGED
 
@@ -198,8 +198,13 @@ def simulate_batch(inertia: ArrayLike, viscous_damping: ArrayLike, coulomb_frict
     out = _Results(n_cells, n_max, columns["x"], columns["v"], record)
     if kernel == "compiled":
         amps = np.full((n_cells, int(amplitudes)), np.nan)
-        _run_compiled(columns, n_total, out, growth_factor, stop_growing, record, progress, amps,
-                      _threads(threads, n_cells))
+        try:
+            from sdfric_ros.core.batch_compiled import run_compiled
+        except ImportError as exc:
+            raise RuntimeFailure(f"the compiled batch kernel needs numba ({exc}): pip install numba, or the rosdep "
+                                 "key python3-numba; kernel='numpy' runs without it") from None
+        run_compiled(columns, n_total, out, growth_factor, stop_growing, record, progress, amps,
+                     _threads(threads, n_cells))
         result = out.result(shape)
         result.amplitudes = amps.reshape(shape + (int(amplitudes),)) if amplitudes else None
         return result
@@ -234,52 +239,6 @@ def simulate_batch(inertia: ArrayLike, viscous_damping: ArrayLike, coulomb_frict
     if progress is not None:
         progress(1.0)
     return out.result(shape)
-
-
-def _run_compiled(columns: dict[str, np.ndarray], n_total: np.ndarray, out: "_Results", growth_factor: float,
-                  stop_growing: bool, record: bool, progress: Callable[[float], None] | None,
-                  amps: np.ndarray, threads: int) -> None:
-    """Every cell through the compiled kernel, in about 100 slices of equal work on ``threads`` threads (the
-    kernel releases the GIL; slices write disjoint cells, so the result does not depend on the threads).
-    Progress is reported as the slices finish, in order; an exception from it cancels the slices not begun."""
-    from sdfric_ros.core.batch_compiled import run_cells
-    whole, offset = delay_split_arrays(columns["delay"], columns["tau"])
-    work = np.cumsum(n_total, dtype=float)
-    total = float(work[-1]) if work.size else 0.0
-    ends = np.searchsorted(work, np.linspace(0.0, total, 101)[1:], side="left") + 1 if total else np.zeros(0, int)
-    ends = np.unique(np.minimum(ends, n_total.size)).tolist()
-    slices = list(zip([0] + ends[:-1], ends))
-    empty = np.empty((0, 0))
-    xs = out.xs if record else empty
-    vs = out.vs if record else empty
-
-    def run(start: int, stop: int) -> None:
-        run_cells(start, stop, columns["m"], columns["b"], columns["fc"], columns["tau"], columns["kp"], columns["x"],
-                  columns["v"], columns["xd"], columns["umax"], columns["fs"], columns["kd"], whole, offset,
-                  columns["q"], n_total, growth_factor, stop_growing, out.outcome, out.t_rest, out.x_final,
-                  out.v_final, out.n_done, out.n_rev, out.max_amp, xs, vs, record, amps)
-
-    def done(stop: int) -> None:
-        if progress is not None:
-            progress(work[stop - 1] / total)
-    if threads <= 1 or len(slices) <= 1:
-        for start, stop in slices:
-            run(start, stop)
-            done(stop)
-    else:
-        from concurrent.futures import ThreadPoolExecutor
-        pool = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="sdfric-batch")
-        futures = [pool.submit(run, start, stop) for start, stop in slices]
-        try:
-            for future, (_, stop) in zip(futures, slices):
-                future.result()
-                done(stop)
-        finally:
-            for future in futures:
-                future.cancel()
-            pool.shutdown(wait=True)
-    if progress is not None:
-        progress(1.0)
 
 
 def _threads(threads: int | None, n_cells: int) -> int:

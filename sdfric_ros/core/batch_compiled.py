@@ -15,11 +15,14 @@ imported only when a batch is first simulated.
 from __future__ import annotations
 
 import math
+from typing import Callable
 
 import numba
 import numpy as np
 
-__all__ = ["run_cells", "REST", "GROWING", "UNDECIDED"]
+from sdfric_ros.core.parameters import delay_split_arrays
+
+__all__ = ["run_cells", "run_compiled", "LANES", "REST", "GROWING", "UNDECIDED"]
 
 REST, GROWING, UNDECIDED = 0, 1, 2  # Outcome.code (contracts.py); the tests check they agree
 _DIVERGED = 1e100  # simulator.DIVERGED
@@ -292,3 +295,49 @@ def run_cells(start, stop, m, b, fc, tau, kp, x0, v0, xd, umax, fs, kd, whole, o
             else:
                 cell[li] = -1
                 busy -= 1
+
+
+def run_compiled(columns: dict[str, np.ndarray], n_total: np.ndarray, out: object, growth_factor: float,
+                  stop_growing: bool, record: bool, progress: Callable[[float], None] | None,
+                  amps: np.ndarray, threads: int) -> None:
+    """Every cell of :func:`~sdfric_ros.core.batch.simulate_batch` (its columns, its result arrays ``out``)
+    through :func:`run_cells`, in about 100 slices of equal work on ``threads`` threads (the
+    kernel releases the GIL; slices write disjoint cells, so the result does not depend on the threads).
+    Progress is reported as the slices finish, in order; an exception from it cancels the slices not begun."""
+    whole, offset = delay_split_arrays(columns["delay"], columns["tau"])
+    work = np.cumsum(n_total, dtype=float)
+    total = float(work[-1]) if work.size else 0.0
+    ends = np.searchsorted(work, np.linspace(0.0, total, 101)[1:], side="left") + 1 if total else np.zeros(0, int)
+    ends = np.unique(np.minimum(ends, n_total.size)).tolist()
+    slices = list(zip([0] + ends[:-1], ends))
+    empty = np.empty((0, 0))
+    xs = out.xs if record else empty
+    vs = out.vs if record else empty
+
+    def run(start: int, stop: int) -> None:
+        run_cells(start, stop, columns["m"], columns["b"], columns["fc"], columns["tau"], columns["kp"], columns["x"],
+                  columns["v"], columns["xd"], columns["umax"], columns["fs"], columns["kd"], whole, offset,
+                  columns["q"], n_total, growth_factor, stop_growing, out.outcome, out.t_rest, out.x_final,
+                  out.v_final, out.n_done, out.n_rev, out.max_amp, xs, vs, record, amps)
+
+    def done(stop: int) -> None:
+        if progress is not None:
+            progress(work[stop - 1] / total)
+    if threads <= 1 or len(slices) <= 1:
+        for start, stop in slices:
+            run(start, stop)
+            done(stop)
+    else:
+        from concurrent.futures import ThreadPoolExecutor
+        pool = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="sdfric-batch")
+        futures = [pool.submit(run, start, stop) for start, stop in slices]
+        try:
+            for future, (_, stop) in zip(futures, slices):
+                future.result()
+                done(stop)
+        finally:
+            for future in futures:
+                future.cancel()
+            pool.shutdown(wait=True)
+    if progress is not None:
+        progress(1.0)

@@ -30,7 +30,8 @@ __all__ = ["SweepReport", "run_sweep", "run_block", "run_in_process", "connect"]
 
 @dataclass(frozen=True)
 class SweepReport:
-    """What a sweep did: blocks in all, skipped (finished before), computed now; seconds; workers used."""
+    """What a sweep did: blocks in all, skipped (finished before), computed now; wall seconds; workers used;
+    the seconds the blocks took on their workers (compute + write); each worker's peak resident memory."""
 
     blocks: int
     skipped: int
@@ -38,6 +39,22 @@ class SweepReport:
     seconds: float
     workers: int
     chunks: tuple[int, ...]
+    work_seconds: float = 0.0
+    peak_rss_bytes: tuple[int, ...] = ()
+    startup_seconds: float = 0.0  #: of ``seconds``: connecting (and starting an own LocalCluster)
+
+    @property
+    def overhead_share(self) -> float:
+        """The share of the workers' time after start-up not spent in blocks (Dask's per-task scheduling and
+        transfer, the workers' first kernel load, idle workers at the end)."""
+        busy = (self.seconds - self.startup_seconds) * max(self.workers, 1)
+        return max(0.0, 1.0 - self.work_seconds / busy) if busy > 0 else 0.0
+
+
+def _peak_rss() -> int:
+    """This process's peak resident set [bytes] (run on each worker)."""
+    import resource
+    return int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss) * 1024
 
 
 def run_block(spec: SweepSpec, plan: BlockPlan, block: int, path: str) -> tuple[int, float]:
@@ -55,11 +72,13 @@ def run_in_process(spec: SweepSpec, path: str | Path, progress: Callable[[float]
     finished = store.finished_blocks(path, plan)
     todo = [b for b in plan.blocks() if b not in finished]
     t0 = time.perf_counter()
+    work = 0.0
     for k, block in enumerate(todo):
-        run_block(spec, plan, block, str(path))
+        work += run_block(spec, plan, block, str(path))[1]
         if progress is not None:
             progress((k + 1) / len(todo))
-    return SweepReport(plan.n_blocks, plan.n_blocks - len(todo), len(todo), time.perf_counter() - t0, 1, plan.chunks)
+    return SweepReport(plan.n_blocks, plan.n_blocks - len(todo), len(todo), time.perf_counter() - t0, 1, plan.chunks,
+                       work, (_peak_rss(),))
 
 
 def connect(scheduler: str | None, workers: int | None):
@@ -103,18 +122,22 @@ def run_sweep(spec: SweepSpec, path: str | Path, *, scheduler: str | None = None
     if not todo:
         return SweepReport(plan.n_blocks, plan.n_blocks, 0, 0.0, 0, plan.chunks)
     client, cluster = connect(scheduler, workers)
+    startup = time.perf_counter() - t0
     try:
         n_workers = len(client.scheduler_info(n_workers=-1).get("workers", {}))
         spec_f, plan_f = client.scatter([spec, plan], broadcast=True)
         futures = [client.submit(run_block, spec_f, plan_f, b, path, key=f"sdfric-block-{spec.digest()}-{b}",
                                  pure=False, retries=2) for b in todo]
+        work = 0.0
         for k, future in enumerate(as_completed(futures)):
-            future.result()
+            work += future.result()[1]
             if progress is not None:
                 progress((k + 1) / len(todo))
+        seconds = time.perf_counter() - t0
+        peaks = tuple(sorted(client.run(_peak_rss).values()))
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
-    return SweepReport(plan.n_blocks, plan.n_blocks - len(todo), len(todo), time.perf_counter() - t0, n_workers,
-                       plan.chunks)
+    return SweepReport(plan.n_blocks, plan.n_blocks - len(todo), len(todo), seconds, n_workers, plan.chunks, work,
+                       peaks, startup)
