@@ -52,7 +52,17 @@ class SweepReport:
 
 
 def _peak_rss() -> int:
-    """This process's peak resident set [bytes] (run on each worker)."""
+    """This process's peak resident set [bytes] (run on each worker): ``VmHWM`` of /proc/self/status on Linux.
+
+    Not ``getrusage``'s ru_maxrss, which Linux carries over fork + exec: a worker spawned by a large process
+    would report its parent's size."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as status:
+            for line in status:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
     import resource
     return int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss) * 1024
 
