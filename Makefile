@@ -19,6 +19,8 @@ $(STAMP): requirements.txt setup.py
 	$(PY) -m pip install --quiet --disable-pip-version-check --upgrade "pip>=24"
 	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation --config-settings editable_mode=compat -e .
+	@# compile the numba batch kernel once into its cache (sdfric_ros/core/__pycache__): later processes load it
+	$(PY) -c "from sdfric_ros.core.batch import simulate_batch; simulate_batch(1.0, 0.0, 0.0, 1e-3, 0.1, 0.1, duration=0.01)"
 	@touch $(STAMP)
 
 demo: $(STAMP)

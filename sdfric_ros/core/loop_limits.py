@@ -66,14 +66,19 @@ _CANCEL = threading.local()
 
 
 @contextmanager
-def cancellable(event: threading.Event) -> Iterator[None]:
+def cancellable(event: threading.Event, kernel: str = "compiled") -> Iterator[None]:
     """The simulated limits computed inside stop with :class:`Cancelled` soon after ``event`` is set (checked
-    every 1 % of a batch run): a process that stops need not wait for them."""
-    _CANCEL.event = event
+    every 1 % of a batch run): a process that stops need not wait for them.
+
+    ``kernel`` is the batch kernel they run (:func:`~sdfric_ros.core.batch.simulate_batch`): a node's
+    background thread takes ``"numpy"``, which never compiles -- the first compiled call of a fresh install
+    holds the interpreter for seconds (numba's JIT), and a node must keep serving its callbacks and stop on a
+    signal meanwhile; the verdicts agree to rounding."""
+    _CANCEL.event, _CANCEL.kernel = event, kernel
     try:
         yield
     finally:
-        _CANCEL.event = None
+        _CANCEL.event, _CANCEL.kernel = None, "compiled"
 
 
 def _check_cancel(_fraction: float) -> None:
@@ -88,7 +93,8 @@ def _batch(disk: DiskParameters, control: ControlParameters, taus: np.ndarray, k
                          x0 + control.setpoint, 0.0, duration=duration, setpoint=control.setpoint,
                          max_effort=control.max_effort, static_friction=disk.static_friction, kd=control.kd,
                          input_delay=control.input_delay if delays is None else delays,
-                         position_quantum=control.position_quantum, progress=_check_cancel)
+                         position_quantum=control.position_quantum, progress=_check_cancel,
+                         kernel=getattr(_CANCEL, "kernel", "compiled"))
     return res.outcome == REST
 
 

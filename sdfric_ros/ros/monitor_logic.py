@@ -89,7 +89,8 @@ class Background:
             if not future.set_running_or_notify_cancel():
                 continue  # cancelled while it waited: newer inputs came
             try:
-                with cancellable(self._closing):  # a simulated limit stops soon after close()
+                # a simulated limit stops soon after close(); the numpy kernel: no JIT inside a node
+                with cancellable(self._closing, kernel="numpy"):
                     future.set_result(compute())
             except BaseException as exc:  # noqa: BLE001 -- reported by get(), never raised in the worker
                 future.set_exception(exc)
