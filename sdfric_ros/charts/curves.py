@@ -84,7 +84,8 @@ def dimensional_curves(config: Config, tau: np.ndarray, simulated: dict[str, np.
     carry over (delay, kd, fS > fC) that column is NaN and ``kp_cr_simulated_Nm_per_rad`` holds the
     simulated limit (:func:`~sdfric_ros.core.loop_limits.simulated_kp_critical` at up to
     :data:`SIMULATED_LIMIT_POINTS` periods, interpolated linearly between them; interpolated from
-    ``simulated``, curves computed before, when given).
+    ``simulated``, curves computed before, when given -- as are the augmented map's limits of a delayed or
+    PD loop, in log-log).
     """
     tau = np.asarray(tau, dtype=float)
     disk = config.disk
@@ -95,6 +96,9 @@ def dimensional_curves(config: Config, tau: np.ndarray, simulated: dict[str, np.
         frictionless = disk.with_damping(disk.viscous_damping, 0.0)
         kp_f = np.array([stability.kp_max(frictionless, t)[0] for t in tau.tolist()])
         kp_df = np.array([stability.kp_df_max(disk, t, v_amp)[0] if v_amp else math.nan for t in tau.tolist()])
+    elif simulated is not None and "kp_frictionless_Nm_per_rad" in simulated:  # reuse: interpolate in log-log
+        kp_f, kp_df = (_loglog(tau, simulated["tau_s"], simulated[key])
+                       for key in ("kp_frictionless_Nm_per_rad", "kp_describing_function_Nm_per_rad"))
     else:  # the augmented map's limit: smooth in tau, computed at a few periods, interpolated in log-log
         kp_f = _smooth_limit(lambda t: loop_kp_max(disk, t, probe.kd, probe.input_delay), tau)
         effective = stability.effective_disk(disk, v_amp) if v_amp else None
@@ -117,6 +121,13 @@ def dimensional_curves(config: Config, tau: np.ndarray, simulated: dict[str, np.
 #: A frictionless limit of the delayed loop is computed at this many periods at most (then interpolated in
 #: log-log: kp_max ~ 1/tau, the interpolation error is below 1e-4 relative on the charts' ranges).
 LIMIT_POINTS = 64
+
+
+def _loglog(tau: np.ndarray, known_tau: np.ndarray, known: np.ndarray) -> np.ndarray:
+    """``known(known_tau)`` at ``tau`` by log-log interpolation (NaN outside, or where ``known`` is NaN)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = np.exp(np.interp(np.log(tau), np.log(known_tau), np.log(known), left=math.nan, right=math.nan))
+    return out
 
 
 def _smooth_limit(limit: Callable[[float], float], tau: np.ndarray) -> np.ndarray:
