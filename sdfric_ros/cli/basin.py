@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import argparse
 
-from sdfric_ros.cli.common import config_from_args, figure_size, real
+from sdfric_ros.cli.common import config_from_args, figure_size, print_chart, real
 from sdfric_ros.core.errors import UsageError
 from sdfric_ros.core.progress import Progress
 
@@ -29,8 +29,7 @@ def add_basin_options(p: argparse.ArgumentParser) -> None:
 def run_basin(args: argparse.Namespace) -> int:
     """``sdfric chart --kind basin --tau S --kp K``: the figure, the notes, with ``--csv`` the boundary."""
     from sdfric_ros.charts.basin import chart_basin
-    from sdfric_ros.charts.curves import write_curves_csv
-    from sdfric_ros.charts.figure import check_output, save_figure
+    from sdfric_ros.charts.figure import check_output
     if args.tau is None or args.kp is None:
         raise UsageError("--kind basin needs --tau S and --kp K")
     width, height = figure_size(args)
@@ -41,11 +40,5 @@ def run_basin(args: argparse.Namespace) -> int:
     with Progress("chart basin") as bar:
         chart = chart_basin(config, args.tau, args.kp, grid=args.grid, duration=args.duration,
                             x0_max=args.x0_max, v0_max=args.v0_max, width=width, height=height, progress=bar)
-        save_figure(chart.figure, out)
-    print(f"wrote {out} ({width} x {height} px)")
-    if args.csv:
-        write_curves_csv(chart.curves, args.csv)
-        print(f"wrote {args.csv} (columns: {', '.join(chart.curves)})")
-    for note in chart.notes:
-        print(note)
+    print_chart(chart, out, args.csv, width, height)
     return 0

@@ -12,7 +12,8 @@ from pathlib import Path
 from sdfric_ros.charts import KINDS
 from sdfric_ros.cli.basin import add_basin_options, run_basin
 from sdfric_ros.cli.robust import add_robust_options, run_robust
-from sdfric_ros.cli.common import add_loop_options, add_size_options, config_from_args, figure_size, int_in, real
+from sdfric_ros.cli.common import (add_loop_options, add_size_options, config_from_args, figure_size, int_in,
+                                   print_chart, real)
 from sdfric_ros.core.config import load_config
 from sdfric_ros.core.errors import ConfigError
 from sdfric_ros.core.progress import Progress
@@ -23,8 +24,7 @@ MAX_GRID = 2000
 
 
 def run_chart(args: argparse.Namespace) -> int:
-    from sdfric_ros.charts.curves import write_curves_csv
-    from sdfric_ros.charts.figure import check_output, save_figure
+    from sdfric_ros.charts.figure import check_output
     from sdfric_ros.charts.stability import make_chart
     if args.kind == "basin":
         return run_basin(args)
@@ -39,13 +39,7 @@ def run_chart(args: argparse.Namespace) -> int:
         chart = make_chart(args.kind, config, sigma_over_x0=args.sigma_over_x0, grid=args.grid,
                            duration=args.duration, tau_max=args.tau_max, kp_max=args.kp_max,
                            width=width, height=height, progress=bar)
-        save_figure(chart.figure, out)
-    print(f"wrote {out} ({width} x {height} px)")
-    if args.csv:
-        write_curves_csv(chart.curves, args.csv)
-        print(f"wrote {args.csv} (columns: {', '.join(chart.curves)})")
-    for note in chart.notes:
-        print(note)
+    print_chart(chart, out, args.csv, width, height)
     return 0
 
 

@@ -174,3 +174,16 @@ def point_from_args(args: argparse.Namespace, config: Config) -> Point:
     if args.tau is None or args.kp is None:
         raise UsageError("--tau S and --kp K are required (or --point NAME)")
     return Point("cli", args.tau, args.kp)
+
+
+def print_chart(chart, out, csv: str | None, width: int, height: int) -> None:
+    """Write a drawn chart's ``--out`` (and ``--csv`` of its curves) and print what was written and its notes."""
+    from sdfric_ros.charts.curves import write_curves_csv
+    from sdfric_ros.charts.figure import save_figure
+    save_figure(chart.figure, out)
+    print(f"wrote {out} ({width} x {height} px)")
+    if csv:
+        write_curves_csv(chart.curves, csv)
+        print(f"wrote {csv} (columns: {', '.join(chart.curves)})")
+    for note in chart.notes:
+        print(note)

@@ -7,7 +7,7 @@ import json
 
 import numpy as np
 
-from sdfric_ros.cli.common import figure_size
+from sdfric_ros.cli.common import figure_size, print_chart
 from sdfric_ros.core.errors import UsageError
 
 __all__ = ["add_robust_options", "run_robust"]
@@ -18,8 +18,7 @@ def add_robust_options(p: argparse.ArgumentParser) -> None:
 
 
 def run_robust(args: argparse.Namespace) -> int:
-    from sdfric_ros.charts.curves import write_curves_csv
-    from sdfric_ros.charts.figure import check_output, save_figure
+    from sdfric_ros.charts.figure import check_output
     from sdfric_ros.charts.robust import chart_robust, nominal_from_spec
     from sdfric_ros.sweep.store import open_result
     from sdfric_ros.sweep import require_dependencies
@@ -45,13 +44,9 @@ def run_robust(args: argparse.Namespace) -> int:
     x, y = (np.asarray(data[d].values) for d in wide)
     chart = chart_robust(wide[0], x, wide[1], y, p_rest, nominal_from_spec(canonical), draws=canonical["draws"],
                          width=width, height=height)
-    save_figure(chart.figure, out)
-    print(f"wrote {out} ({width} x {height} px)")
-    if args.csv and chart.curves:
-        write_curves_csv(chart.curves, args.csv)
-        print(f"wrote {args.csv} (columns: {', '.join(chart.curves)})")
-    elif args.csv:
+    if args.csv and not chart.curves:
         raise UsageError("--csv: the robust chart has limit curves only over (sample_period, kp)")
+    print_chart(chart, out, args.csv, width, height)
     share = float(np.mean(p_rest >= 0.99))
     print(f"P(rest) >= 99 % in {share:.1%} of the {p_rest.size} cells; >= 50 % in {float(np.mean(p_rest >= 0.5)):.1%}")
     return 0
