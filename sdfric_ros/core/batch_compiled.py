@@ -20,6 +20,7 @@ from typing import Callable
 import numba
 import numpy as np
 
+from sdfric_ros.core import slip
 from sdfric_ros.core.parameters import delay_split_arrays
 
 __all__ = ["run_cells", "run_compiled", "LANES", "REST", "GROWING", "UNDECIDED"]
@@ -86,13 +87,8 @@ def _slip(x: float, v: float, force: float, dt: float, m: float, b: float) -> tu
     return _slip_with(x, v, force, dt, m, e1, e2, decay)
 
 
-@_inline
-def _time_to_zero_velocity(v: float, force: float, m: float, b: float) -> float:
-    if force * v >= 0.0:
-        return math.inf
-    if b > 0.0:
-        return math.log1p(-v * b / force) * m / b
-    return -v * m / force
+#: The scalar kernel's own function, compiled: one formula for the zero-velocity time (plain Python numba takes).
+_time_to_zero_velocity = _inline(slip._time_to_zero_velocity)
 
 
 @_inline
