@@ -285,10 +285,6 @@ def boundary_curves(basin: Basin) -> dict[str, np.ndarray]:
 
 
 
-def _edges(centres: np.ndarray) -> np.ndarray:
-    step = centres[1] - centres[0]
-    return np.concatenate([centres - step / 2, centres[-1:] + step / 2])
-
 
 def _refined(config: Config, basin: Basin, duration: float) -> tuple[float, float] | None:
     """The v0 = 0 grid boundary narrowed by :func:`refine_boundary` (None where there is no bracket)."""
@@ -351,7 +347,7 @@ def chart_basin(config: Config, tau: float, kp: float, *, grid: int = 200, durat
     from matplotlib.colors import ListedColormap
     from matplotlib.patches import Patch
 
-    from sdfric_ros.charts.figure import BLUE, GREEN, RED, new_figure
+    from sdfric_ros.charts.figure import BLUE, GREEN, RED, cell_edges, new_figure
     from sdfric_ros.charts.stability import SIM_COLOURS, Chart
 
     basin = basin_grid(config, tau, kp, grid=grid, duration=duration, x0_max=x0_max, v0_max=v0_max,
@@ -362,7 +358,7 @@ def chart_basin(config: Config, tau: float, kp: float, *, grid: int = 200, durat
     fig = new_figure(width, height)
     ax = fig.add_subplot(1, 1, 1)
     cmap = ListedColormap([SIM_COLOURS[o] for o in BATCH_OUTCOMES])
-    x_edges, v_edges = _edges(basin.x0), _edges(basin.v0)
+    x_edges, v_edges = cell_edges(basin.x0), cell_edges(basin.v0)
     ax.pcolormesh(x_edges, v_edges, basin.outcome, cmap=cmap, vmin=-0.5, vmax=len(BATCH_OUTCOMES) - 0.5,
                   shading="flat", rasterized=True)
     xd = basin.setpoint

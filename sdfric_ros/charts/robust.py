@@ -23,7 +23,7 @@ import math
 import numpy as np
 from matplotlib.lines import Line2D
 
-from sdfric_ros.charts.figure import BLUE, GREEN, RED, new_figure
+from sdfric_ros.charts.figure import BLUE, GREEN, RED, cell_edges, geometric, new_figure
 from sdfric_ros.charts.stability import Chart
 from sdfric_ros.core import stability
 from sdfric_ros.core.errors import ParameterError
@@ -70,25 +70,6 @@ def nominal_limits(nominal: dict[str, float], tau: np.ndarray, points: int = 48)
     return out
 
 
-def _edges(centres: np.ndarray) -> np.ndarray:
-    """Cell edges around the grid values: geometric midpoints on a log axis, arithmetic otherwise."""
-    if centres.size < 2:
-        return np.array([centres[0] * 0.9, centres[0] * 1.1]) if centres[0] else np.array([-0.5, 0.5])
-    v = np.log(centres) if _geometric(centres) else centres
-    mid = (v[1:] + v[:-1]) / 2
-    edges = np.concatenate([[v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]])
-    return np.exp(edges) if _geometric(centres) else edges
-
-
-def _geometric(values: np.ndarray) -> bool:
-    """A log-spaced axis (equal ratios, all positive): drawn on a log scale."""
-    if values.size < 3 or np.any(values <= 0.0):
-        return False
-    ratios = values[1:] / values[:-1]
-    steps = np.diff(values)
-    return bool(np.ptp(ratios) <= 1e-9 * ratios.mean() and np.ptp(steps) > 1e-6 * abs(steps.mean()))
-
-
 def _label(name: str) -> str:
     unit = _UNITS.get(name)
     return f"{name} [{unit}]" if unit else name
@@ -103,7 +84,7 @@ def chart_robust(x_name: str, x: np.ndarray, y_name: str, y: np.ndarray, p_rest:
         raise ParameterError(f"p_rest has shape {p.shape}: expected ({x.size}, {y.size})")
     fig = new_figure(width, height)
     ax = fig.add_subplot()
-    mesh = ax.pcolormesh(_edges(x), _edges(y), p.T, cmap="RdYlGn", vmin=0.0, vmax=1.0, shading="flat", rasterized=True)
+    mesh = ax.pcolormesh(cell_edges(x), cell_edges(y), p.T, cmap="RdYlGn", vmin=0.0, vmax=1.0, shading="flat", rasterized=True)
     fig.colorbar(mesh, ax=ax, label=f"P(rest) over {draws} draws per cell")
     handles = []
     styles = {0.5: ("k", 1.6, "-"), 0.99: (BLUE, 1.2, "--")}
@@ -123,12 +104,12 @@ def chart_robust(x_name: str, x: np.ndarray, y_name: str, y: np.ndarray, p_rest:
                 t, k = curves["tau_s"], curves[key]
                 ax.plot(*((t, k) if x_name == "sample_period" else (k, t)), color=colour, ls=style, lw=1.8)
                 handles.append(Line2D([], [], color=colour, ls=style, lw=1.8, label=label))
-        ax.set_xlim(_edges(x)[0], _edges(x)[-1])
-        ax.set_ylim(_edges(y)[0], _edges(y)[-1])
+        ax.set_xlim(cell_edges(x)[0], cell_edges(x)[-1])
+        ax.set_ylim(cell_edges(y)[0], cell_edges(y)[-1])
     if handles:
         ax.legend(handles=handles, loc="upper right", fontsize=9, framealpha=0.9)
     for values, scale in ((x, ax.set_xscale), (y, ax.set_yscale)):
-        if _geometric(values):
+        if geometric(values):
             scale("log")
     ax.set_xlabel(_label(x_name))
     ax.set_ylabel(_label(y_name))

@@ -49,7 +49,7 @@ from matplotlib.patches import Patch
 from sdfric_ros.charts import KINDS
 from sdfric_ros.charts.curves import (AGREEMENT_BAND, agreement, check_range, default_ranges, delay_curves,
                                       dimensional_curves, dimensionless_curves, simulate_grid)
-from sdfric_ros.charts.figure import GREEN, GREY, RED, YELLOW, new_figure
+from sdfric_ros.charts.figure import GREEN, GREY, RED, YELLOW, cell_edges, new_figure
 from sdfric_ros.core.batch import BATCH_OUTCOMES
 from sdfric_ros.core.config import Config
 from sdfric_ros.core.errors import ParameterError
@@ -218,10 +218,6 @@ def chart_operating_point(config: Config, alternatives: Sequence[Config] = (), *
     return Chart(KINDS[2], fig, curves)
 
 
-def _edges(centres: np.ndarray) -> np.ndarray:
-    step = centres[1] - centres[0] if centres.size > 1 else 1.0
-    return np.concatenate([centres - step / 2, centres[-1:] + step / 2])
-
 
 
 def chart_simulated(config: Config, *, grid: int = 200, duration: float = 3.0, tau_max: float | None = None,
@@ -269,7 +265,7 @@ def _draw_simulated(ax, tau: np.ndarray, kp: np.ndarray, outcome: np.ndarray, cu
                     config: Config) -> dict[str, int]:
     """The outcome cells, the analytic limits and the points; returns the cell count per outcome."""
     cmap = ListedColormap([SIM_COLOURS[o] for o in BATCH_OUTCOMES])
-    ax.pcolormesh(_edges(tau) * 1e3, _edges(kp), outcome, cmap=cmap, vmin=-0.5, vmax=len(BATCH_OUTCOMES) - 0.5,
+    ax.pcolormesh(cell_edges(tau) * 1e3, cell_edges(kp), outcome, cmap=cmap, vmin=-0.5, vmax=len(BATCH_OUTCOMES) - 0.5,
                   shading="flat", rasterized=True)
     _draw_boundaries(ax, curves, config, fill=False)
     _draw_points(ax, config)
