@@ -7,6 +7,7 @@ blocks finished so far stay in the store, and the same command resumes.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 
@@ -31,9 +32,7 @@ def run_sweep_command(args: argparse.Namespace) -> int:
     require_dependencies()
     out = args.out or os.path.splitext(os.path.basename(args.spec))[0] + ".zarr"
     plan = plan_blocks(spec)
-    cells = 1
-    for n in spec.shape:
-        cells *= n
+    cells = math.prod(spec.shape)
     print(f"sweep {args.spec}: {' x '.join(f'{a.name}[{len(a.values)}]' for a in spec.axes)} = {cells} cells "
           f"x {spec.draws} draws x {spec.duration:g} s; {plan.n_blocks} blocks of {' x '.join(map(str, plan.chunks))}"
           f" cells -> {out}", flush=True)

@@ -74,13 +74,18 @@ def run_block(spec: SweepSpec, plan: BlockPlan, block: int, path: str) -> tuple[
     return block, time.perf_counter() - t0
 
 
-def run_in_process(spec: SweepSpec, path: str | Path, progress: Callable[[float], None] | None = None
-                   ) -> SweepReport:
-    """The same sweep without Dask, block after block in this process (the reference the tests compare with)."""
+def _unfinished(spec: SweepSpec, path: str | Path) -> tuple[BlockPlan, list[int]]:
+    """The spec's blocks and those not yet in the store at ``path`` (created, or checked to hold this spec)."""
     plan = plan_blocks(spec)
     store.prepare(path, spec, plan)
     finished = store.finished_blocks(path, plan)
-    todo = [b for b in plan.blocks() if b not in finished]
+    return plan, [b for b in plan.blocks() if b not in finished]
+
+
+def run_in_process(spec: SweepSpec, path: str | Path, progress: Callable[[float], None] | None = None
+                   ) -> SweepReport:
+    """The same sweep without Dask, block after block in this process (the reference the tests compare with)."""
+    plan, todo = _unfinished(spec, path)
     t0 = time.perf_counter()
     work = 0.0
     for k, block in enumerate(todo):
@@ -123,11 +128,8 @@ def run_sweep(spec: SweepSpec, path: str | Path, *, scheduler: str | None = None
         Passed on after the client (and an own LocalCluster) is closed; the finished blocks stay written.
     """
     from distributed import as_completed
-    plan = plan_blocks(spec)
     path = str(Path(path).absolute())
-    store.prepare(path, spec, plan)
-    finished = store.finished_blocks(path, plan)
-    todo = [b for b in plan.blocks() if b not in finished]
+    plan, todo = _unfinished(spec, path)
     t0 = time.perf_counter()
     if not todo:
         return SweepReport(plan.n_blocks, plan.n_blocks, 0, 0.0, 0, plan.chunks)
