@@ -24,7 +24,7 @@ from sdfric_ros.core.halfcycle_fit import LINEAR_BAND
 from sdfric_ros.sweep.spec import SweepSpec
 
 __all__ = ["OUTCOMES", "QUANTILES", "ENVELOPES", "KEPT_AMPLITUDES", "FIELDS", "BlockPlan", "plan_blocks",
-           "cell_parameters", "compute_block", "envelope_classes", "block_index"]
+           "cell_parameters", "compute_block", "envelope_classes"]
 
 OUTCOMES = ("rest", "growing", "undecided")
 QUANTILES = (0.05, 0.5, 0.95)
@@ -158,9 +158,3 @@ def envelope_classes(amplitudes: np.ndarray, outcome: np.ndarray) -> np.ndarray:
     out[n < 2] = ENVELOPES.index("too_few_cycles")
     out[np.asarray(outcome) == GROWING] = ENVELOPES.index("growing")
     return out
-
-
-def block_index(plan: BlockPlan, cell: tuple[int, ...]) -> int:
-    """The block holding grid cell ``cell`` (for tests and tools)."""
-    return int(np.ravel_multi_index(tuple(i // c for i, c in zip(cell, plan.chunks)), plan.grid))
-
