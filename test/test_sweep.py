@@ -280,7 +280,7 @@ def test_an_interrupted_sweep_resumes_and_ends_equal_to_an_uninterrupted_one(tmp
     first.send_signal(signal.SIGINT)
     out, err = first.communicate(timeout=60)
     assert first.returncode == 130, (out, err)
-    assert "interrupted" in err and "Traceback" not in err
+    assert "interrupted" in err and "Traceback" not in err and err.count("\n") == 1
     done = _finished_chunks(store)
     assert 2 <= done < total
     second = subprocess.run(command, capture_output=True, text=True, timeout=300)

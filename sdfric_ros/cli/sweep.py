@@ -44,9 +44,9 @@ def run_sweep_command(args: argparse.Namespace) -> int:
                 report = run_sweep(spec, out, scheduler=args.scheduler, workers=args.workers, progress=bar)
         except KeyboardInterrupt:
             bar.close()
-            print(f"interrupted: the finished blocks are kept in {out}; run the same command to resume",
-                  file=sys.stderr, flush=True)
-            raise
+            print(f"sdfric: error: interrupted: the finished blocks are kept in {out}; run the same command to "
+                  "resume", file=sys.stderr, flush=True)
+            return 130
     if not report.computed:
         print(f"nothing to compute: all {report.blocks} blocks of {out} were finished before")
         return 0
