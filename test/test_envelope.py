@@ -145,3 +145,40 @@ def test_estimator_on_exact_simulation_matches_theory(paper):
         th = predicted_envelope(paper.disk, control, 0.4)
         assert th.r == r_theory and th.c == pytest.approx(delta * (1.0 + r_theory), rel=1e-15)
         assert est.envelope == th.envelope
+
+
+def test_a_late_smallest_step_is_checked_against_the_remembered_steps():
+    """Steps of 7, 6, ... counts, then the first 1-count step: q-hat is known at once, not 50 steps later."""
+    from sdfric_ros.core.noise import LATTICE_MIN_STEPS, LatticeEstimator
+    q = 2 * np.pi / 2**16
+    lattice = LatticeEstimator()
+    x = 0.0
+    for k in range(2 * LATTICE_MIN_STEPS):
+        x += q * (7 + k % 5)
+        lattice.update(x)
+    assert lattice.quantum() == 0.0  # no step of one count yet: 7 counts is no lattice of these steps
+    lattice.update(x + q)
+    assert lattice.quantum() == pytest.approx(q, rel=1e-9)
+    rng = np.random.default_rng(3)
+    noisy = LatticeEstimator()
+    for v in np.cumsum(rng.normal(0.0, 1e-4, 2000)):
+        noisy.update(float(v))
+    assert noisy.quantum() == 0.0  # off-lattice positions never give a q-hat
+
+
+def test_refined_extrema_weigh_more_than_raw_samples_in_the_fit():
+    """The first amplitude (the raw first sample) and the rest position on a lattice have one sample's error; a
+    refined reversal less (its least-squares vertex): the fit weighs them by it."""
+    from sdfric_ros.core.config import load_config
+    from sdfric_ros.core.simulator import simulate
+    paper = load_config()
+    run = simulate(paper.disk, paper.control(paper.point("D")), paper.initial, 3.0)
+    t = np.arange(0.0, 3.0, 1e-3)
+    x, _ = run.dense(t)
+    q = 2 * np.pi / 2**12
+    est = EnvelopeEstimator()
+    est.update_many(t, q * np.round(x / q))
+    r = est._run
+    assert r.errors[0] == 1.0 and r.at_rest and r.final_error == 1.0
+    assert all(0.25 <= e <= 1.0 for e in r.errors), r.errors
+    assert sum(e < 0.7 for e in r.errors[1:]) >= len(r.errors) // 2, r.errors  # a plateau's middle stays 1

@@ -54,12 +54,24 @@ def test_gaussian_noise_gives_the_class_n_r_and_fc(tmp_path, point, sigma):
 @pytest.mark.parametrize("point", POINTS)
 def test_encoder_counts_give_the_class_and_fc(tmp_path, point, bits, flicker, fc_tol):
     if (point, bits) == ("D", 10):
-        pytest.skip("known: D (linear) at 2^10 counts/rev is undecided, not linear (test below; BENCHMARKS.md)")
+        pytest.skip("known: D (linear) at 2^10 counts/rev is linear in about half the seeds, else undecided "
+                    "(test below; BENCHMARKS.md)")
     a = _analyze(tmp_path, drive(point, counts=2**bits, flicker=flicker, seed=5), "bag")
     e = a.estimate
     assert e.envelope == EXPECTED[point], (e.envelope, e.q_ci, e.quantum)
     assert e.quantum == pytest.approx(2 * np.pi / 2**bits, rel=1e-6) or bits >= 20  # 2^20: too few 1-count steps
     assert abs(e.friction(a.kp) / FC - 1) <= fc_tol
+
+
+def test_a_fine_flickering_encoder_is_recognised_at_its_first_one_count_step(tmp_path):
+    """E at 2^16 counts/rev with 0.3 counts of flicker: the one-count steps first appear at the last half-cycle;
+    q-hat is known from there (the remembered steps), so the rest band is the lattice's and a flicker is never
+    counted as a last half-cycle (it was, in 9 of 20 seeds: undecided)."""
+    truth, n_exact, _ = _truth("E")
+    for seed in range(6):
+        e = _analyze(tmp_path, drive("E", counts=2**16, flicker=0.3, seed=20 + seed), f"bag{seed}").estimate
+        assert e.envelope == "concave", (seed, e.envelope, e.q_ci)
+        assert len(e.amplitudes) == n_exact, seed
 
 
 def test_linear_d_at_2_10_counts_is_never_a_wrong_class(tmp_path):

@@ -1,10 +1,11 @@
 """``sdfric bench estimator``: accuracy of the envelope estimator and of the identification on drive-like data.
 
 Exact runs at the paper's points A, C, D, E, B (x0 = 0.4 rad) sampled at 1 kHz, with Gaussian position
-noise or an encoder (rounding, random zero, optionally 0.3 counts of flicker), ten seeds per cell.
+noise or an encoder (rounding, random zero, optionally 0.3 counts of flicker), twenty seeds per cell.
 Against the exact run (its reversal events fitted by the same map): the share of right / undecided /
 wrong classes, the largest error of n, the bias and spread of r and of fC, t_rest's largest error, and how
-often the 95 % intervals of r and fC cover the truth.  Then the identification of m, b, fC from torque
+often the 95 % intervals of r and fC cover the truth; the totals over issue 10's range (sigma <= 1e-3 rad,
+N >= 2^10 counts/rev, N >= 2^12 with flicker), where one cell's seeds are too few to judge a coverage.  Then the identification of m, b, fC from torque
 and velocity (position noise 1e-5 rad, velocity noise 1e-2 rad/s): this package's (m from chunked interval
 equations, b and fC from the envelope) beside the velocity-only interval map
 ``v[j+1] = a v[j] + g u[j] - g fC sgn v[j]`` (least squares, the obvious alternative).
@@ -31,7 +32,7 @@ __all__ = ["bench_estimator", "interval_map"]
 POINTS = ("A", "C", "D", "E", "B")
 NOISE = (1e-6, 1e-5, 1e-4, 3e-4, 1e-3, 3e-3)
 ENCODERS = ((10, 0.0), (12, 0.0), (12, 0.3), (16, 0.3), (20, 0.0), (8, 0.0))
-SEEDS = 10
+SEEDS = 20
 RATE = 1000.0
 DURATION = 3.0
 
@@ -116,7 +117,7 @@ def _row(label: str, c: dict) -> str:
 
 
 def bench_estimator(repeat: int) -> str:
-    """The accuracy tables (``repeat`` is not used: every cell has ten seeds)."""
+    """The accuracy tables (``repeat`` is not used: every cell has :data:`SEEDS` seeds)."""
     t0 = time.perf_counter()
     data = {point: _run(point) for point in POINTS}
     cells = [(point, "noise", s) for point in POINTS for s in NOISE] + \
@@ -130,17 +131,29 @@ def bench_estimator(repeat: int) -> str:
              "| point, data | class r/u/w | \\|dn\\| | r bias | r sd | fC bias [%] | fC sd [%] | t_rest max [ms] | "
              "cover r [%] | cover fC [%] |",
              "|---|---|---|---|---|---|---|---|---|---|"]
+    total = dict.fromkeys(("right", "undecided", "wrong", "cover_r", "cover_fc", "fits", "cells"), 0)
     with Progress("estimator accuracy") as bar:
         for k, (point, kind, value) in enumerate(cells):
             if kind == "noise":
                 label = f"{point}, sigma {value:g} rad"
                 c = _cell(data[point], sigma=value)
+                required = value <= 1e-3
             else:
                 bits, flicker = value
                 label = f"{point}, encoder 2^{bits}" + (f" + {flicker:g} count flicker" if flicker else "")
                 c = _cell(data[point], bits=bits, flicker=flicker)
+                required = bits >= (12 if flicker else 10)
             lines.append(_row(label, c))
+            if required:
+                total["cells"] += 1
+                for key in total.keys() - {"cells"}:
+                    total[key] += c[key]
             bar((k + 1) / len(cells))
+    runs, fits = total["right"] + total["undecided"] + total["wrong"], max(total["fits"], 1)
+    lines += ["", f"Over issue 10's range ({total['cells']} cells, {runs} runs): class right / undecided / wrong "
+                  f"{total['right']} / {total['undecided']} / {total['wrong']}; the 95 % intervals cover r in "
+                  f"{100 * total['cover_r'] / fits:.1f} % and fC in {100 * total['cover_fc'] / fits:.1f} % of the "
+                  f"{total['fits']} fits."]
     lines += ["",
               "Identification from torque and velocity (position noise 1e-5 rad, velocity noise 1e-2 rad/s, "
               f"{SEEDS} seeds): relative error mean +- spread [%] and coverage of the 95 % intervals; beside the "

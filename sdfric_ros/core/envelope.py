@@ -62,7 +62,7 @@ import numpy as np
 from sdfric_ros.core.contracts import Envelope
 from sdfric_ros.core.halfcycle_fit import GROWTH_FACTOR, LINEAR_BAND, fit_map, point_class
 from sdfric_ros.core.halfcycles import (EnvelopeEstimate, _amplitudes, _data_centre, _Extreme, _from_fit,
-                                       _kinked_vertex, _Run, _vertex)
+                                       _kinked_vertex, _rest_error, _Run, _vertex)
 from sdfric_ros.core.noise import LatticeEstimator, NoiseEstimator
 
 __all__ = ["LINEAR_BAND", "GROWTH_FACTOR", "K_SIGMA", "K_QUANTUM", "EnvelopeEstimate", "classify",
@@ -80,6 +80,9 @@ REFINE_FRACTION = 0.1
 LATTICE_COUNTS = 8.0
 #: ... and at most this fraction of the half swing.
 LATTICE_FRACTION = 0.25
+#: The smallest standard error of a refined extremum over one sample's (quantization errors of nearby samples
+#: are not independent: the least-squares value alone would overstate the gain).
+MIN_RELATIVE_ERROR = 0.25
 #: Recent samples kept for the refinement of extrema and the start of a rest.
 BUFFER = 4096
 #: A velocity change this many times the run's largest so far (plus noise) is a jump: a new run.
@@ -269,25 +272,28 @@ class EnvelopeEstimator:
 
     def _confirm(self, run: _Run, ext: _Extreme, kind: int) -> None:
         swing = abs(ext.x - run.extrema[-1][1]) if run.extrema else math.inf
-        t_peak, x_peak = self._refine(ext, kind, swing, run.first_index)
+        t_peak, x_peak, error = self._refine(ext, kind, swing, run.first_index)
         run.extrema.append((t_peak, x_peak))
         run.kinds.append(kind)
+        run.errors.append(error)
 
     def _refine(self, ext: _Extreme, kind: int, swing: float = math.inf, first_index: int = 0
-                ) -> tuple[float, float]:
-        """The extreme's time and position: an LS parabola, plateau middle, or the raw sample.
+                ) -> tuple[float, float, float]:
+        """The extreme's time, position and relative error: an LS parabola, plateau middle, or the raw sample.
 
         Two stages: a parabola through the samples within ``h`` of the extreme sample gives the vertex
         time and the curvature; then the samples within the time the curvature needs to drop by
         ``REFINE_WIDTH h`` (at most :data:`REFINE_FRACTION` of the half swing from the last extremum, so
         that the parabola still fits) on either side of the vertex -- chosen by time, not by their noisy
-        values, which would bias the vertex -- give the final parabola.
+        values, which would bias the vertex -- give the final parabola.  The relative error is the vertex
+        value's standard error over one sample's (at least :data:`MIN_RELATIVE_ERROR`; 1 for a raw sample or
+        a plateau): the amplitude fit weighs the amplitudes by it.
         """
         buf = self._buffer
         n = len(buf)
         k = ext.index - buf[0][2]
         if k < 0 or k >= n:
-            return ext.t, ext.x
+            return ext.t, ext.x, 1.0
         first = max(0, first_index - buf[0][2])  # never across the start of the run (a reset)
         h = self._h or 0.0
         width = min(REFINE_WIDTH * h, REFINE_FRACTION * 0.5 * swing)
@@ -306,13 +312,13 @@ class EnvelopeEstimator:
         equal = xs == ext.x
         if np.count_nonzero(equal) > 1 and np.unique(xs).size < 3:
             # a plateau (a stick; an encoder count with too few counts below it to interpolate): its middle
-            return ext.t + 0.5 * (ts[equal][0] + ts[equal][-1]), ext.x
+            return ext.t + 0.5 * (ts[equal][0] + ts[equal][-1]), ext.x, 1.0
         if xs.size < 3 or k == lo or k == hi:
-            return ext.t, ext.x  # one-sided (the start of the run): the sample itself
+            return ext.t, ext.x, 1.0  # one-sided (the start of the run): the sample itself
         stage1 = _vertex(ts, xs, kind)
         if stage1 is None:
-            return ext.t, ext.x
-        t_peak, x_peak, curvature = stage1
+            return ext.t, ext.x, 1.0
+        t_peak, x_peak, curvature, error = stage1
         if width > 0.0:
             reach = math.sqrt(width / abs(curvature))
             lo2, hi2 = k, k
@@ -325,8 +331,8 @@ class EnvelopeEstimator:
                 xs2 = np.array([buf[i][1] for i in range(lo2, hi2 + 1)])
                 second = _kinked_vertex(ts2, xs2, kind, t_peak) if ts2.size >= 6 else _vertex(ts2, xs2, kind)
                 if second is not None:
-                    t_peak, x_peak = second[0], second[1]
-        return ext.t + t_peak, x_peak
+                    t_peak, x_peak, error = second[0], second[1], second[-1]
+        return ext.t + t_peak, x_peak, max(error, MIN_RELATIVE_ERROR)
 
     def _window(self, start: float, end: float, first_index: int) -> tuple[np.ndarray, np.ndarray]:
         """The buffered times and positions from ``start`` to ``end`` (of the current run), oldest first."""
@@ -399,10 +405,12 @@ class EnvelopeEstimator:
         if inside:
             del run.extrema[inside[0] + 1:]
             del run.kinds[inside[0] + 1:]
+            del run.errors[inside[0] + 1:]
             run.final_spread = abs(run.extrema[-1][1] - centre)  # the reversal, or noise about the rest
             return
         pending = run.hi if run.direction > 0 else run.lo if run.direction < 0 else None
         run.final = (t_rest, centre)
+        run.final_error = _rest_error(scale, quantum, window.size, MIN_RELATIVE_ERROR)
         if pending is not None and run.extrema and pending.t <= t_rest:
             gap = max(5.0 * scale, 2.0 * quantum, 2.0 * band)
             offset = run.direction * (pending.x - centre)
@@ -453,8 +461,12 @@ class EnvelopeEstimator:
         a = np.asarray(amplitudes)
         amplitude_std = max(sigma or 0.0, quantum / math.sqrt(12.0))
         relative = np.ones(a.size)
+        if amplitude_std > 0.0:  # exact data: equal weights
+            relative[:len(run.errors)] = run.errors[:a.size]
+            if run.at_rest and run.final is not None:
+                relative[-1] = run.final_error
         if run.at_rest and run.final_spread > 0.0 and amplitude_std > 0.0:
-            relative[-1] = math.hypot(1.0, run.final_spread / amplitude_std)
+            relative[-1] = math.hypot(relative[-1], run.final_spread / amplitude_std)
         fit = fit_map(a, amplitude_std=amplitude_std, relative_std=relative)
         # noise-free data (noise=0: an exact simulation) leave no doubt: the point estimate's class is the class
         return _from_fit(fit, common, exact=self.fixed_noise == 0.0)

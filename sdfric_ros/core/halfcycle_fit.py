@@ -151,6 +151,8 @@ def fit_map(amplitudes: np.ndarray, *, amplitude_std: float = 0.0, relative_std:
         ``A_0, A_1, ...`` [rad], at least three.
     amplitude_std : float
         The measurement error of one amplitude [rad]: a floor for the Huber scale.
+    relative_std : array_like, optional
+        Each amplitude's error relative to the others' (weights 1 / relative_std**2; default all equal).
     """
     with np.errstate(all="ignore"):  # a diverging run's amplitudes reach 1e100: non-finite results are handled
         return _fit_map(np.asarray(amplitudes, dtype=float), amplitude_std, relative_std, iterations)
@@ -164,7 +166,7 @@ def _fit_map(y: np.ndarray, amplitude_std: float, relative_std: np.ndarray | Non
     r0, c0 = np.linalg.lstsq(X, y[1:], rcond=None)[0]
     theta = np.array([y[0], r0, c0])
     floor = max(float(amplitude_std), 1e-15 * max(1.0, float(np.max(np.abs(y)))))
-    prior = np.ones(n) if relative_std is None else 1.0 / np.maximum(np.asarray(relative_std, float), 1.0) ** 2
+    prior = np.ones(n) if relative_std is None else 1.0 / np.maximum(np.asarray(relative_std, float), 1e-3) ** 2
     w = prior.copy()
     robust = n - 1 >= ROBUST_MIN_PAIRS
     for _ in range(iterations):

@@ -90,6 +90,7 @@ class _Run:
     n: int = 0
     extrema: list[tuple[float, float]] = field(default_factory=list)  # (t, refined x) of confirmed extrema
     kinds: list[int] = field(default_factory=list)
+    errors: list[float] = field(default_factory=list)  # each extremum's standard error / one sample's
     direction: int = 0  # +1 looking for a maximum, -1 for a minimum, 0 not yet known
     hi: _Extreme | None = None
     lo: _Extreme | None = None
@@ -103,6 +104,7 @@ class _Run:
     t_rest: float | None = None
     final: tuple[float, float] | None = None  # the last extremum, set at rest (None: the last confirmed one)
     final_spread: float = 0.0  # how far the last reversal may lie from the rest position (unresolved creep)
+    final_error: float = 1.0  # the rest position's standard error / one sample's
     rest_n: int = 0
     dv_max: float = 0.0
     v_prev: float | None = None
@@ -114,21 +116,44 @@ class _Run:
     win_min: deque = field(default_factory=deque)
 
 
-def _vertex(ts: np.ndarray, xs: np.ndarray, kind: int) -> tuple[float, float, float] | None:
-    """``(t, x, curvature)`` of the LS parabola's vertex when it is an extreme of ``kind`` inside the samples."""
+def _vertex(ts: np.ndarray, xs: np.ndarray, kind: int) -> tuple[float, float, float, float] | None:
+    """``(t, x, curvature, relative error)`` of the LS parabola's vertex when it is an extreme of ``kind`` inside
+    the samples; the relative error is the vertex value's standard error over one sample's (independent errors)."""
     scale = max(float(np.max(np.abs(ts))), 1e-300)
     u = ts / scale
-    a2, a1, a0 = (float(v) for v in np.polyfit(u, xs, 2))
+    V = np.column_stack([u * u, u, np.ones_like(u)])
+    (a2, a1, a0), *_ = np.linalg.lstsq(V, xs, rcond=None)
+    a2, a1, a0 = float(a2), float(a1), float(a0)
     if kind * a2 >= 0.0:
         return None
     u_peak = -a1 / (2.0 * a2)
     if not u[0] <= u_peak <= u[-1]:
         return None
-    return u_peak * scale, a0 - a1 * a1 / (4.0 * a2), a2 / (scale * scale)
+    return u_peak * scale, a0 - a1 * a1 / (4.0 * a2), a2 / (scale * scale), \
+        _value_error(V, np.array([u_peak * u_peak, u_peak, 1.0]))
 
 
-def _kinked_vertex(ts: np.ndarray, xs: np.ndarray, kind: int, guess: float) -> tuple[float, float] | None:
-    """``(t, x)`` of the extreme of two parabolas meeting with zero slope at t: a reversal under Coulomb friction.
+def _rest_error(scale: float, quantum: float, n: int, floor: float) -> float:
+    """The rest position's standard error over one sample's: the median of ``n`` noisy samples, or a lattice
+    value (an encoder's count: its rounding error stays), at least ``floor``, at most 1."""
+    one = max(scale, quantum / math.sqrt(12.0))
+    if one <= 0.0 or n <= 0:
+        return 1.0
+    return max(floor, min(1.0, max(quantum / math.sqrt(12.0), 1.2533 * scale / math.sqrt(n)) / one))
+
+
+def _value_error(X: np.ndarray, g: np.ndarray) -> float:
+    """sqrt(g' (X'X)^-1 g): the standard error of the fitted ``g . coef`` over one sample's (1: no gain)."""
+    try:
+        var = float(g @ np.linalg.solve(X.T @ X, g))
+    except np.linalg.LinAlgError:
+        return 1.0
+    return math.sqrt(var) if 0.0 <= var < 1.0 else 1.0
+
+
+def _kinked_vertex(ts: np.ndarray, xs: np.ndarray, kind: int, guess: float
+                   ) -> tuple[float, float, float] | None:
+    """``(t, x, relative error)`` of the extreme of two parabolas meeting with zero slope at t: a reversal under Coulomb friction.
 
     The friction torque flips with the velocity, so the deceleration before a reversal differs from the
     acceleration after it by 2 fC / m: the curvature jumps at the extreme.  For a given t the model
@@ -138,10 +163,13 @@ def _kinked_vertex(ts: np.ndarray, xs: np.ndarray, kind: int, guess: float) -> t
     scale = max(float(np.max(np.abs(ts))), 1e-300)
     u = ts / scale
 
-    def fit(tc: float) -> tuple[float, np.ndarray]:
+    def design(tc: float) -> np.ndarray:
         d2 = (u - tc) ** 2
         left = u < tc
-        X = np.column_stack([np.ones_like(u), np.where(left, d2, 0.0), np.where(left, 0.0, d2)])
+        return np.column_stack([np.ones_like(u), np.where(left, d2, 0.0), np.where(left, 0.0, d2)])
+
+    def fit(tc: float) -> tuple[float, np.ndarray]:
+        X = design(tc)
         coef, *_ = np.linalg.lstsq(X, xs, rcond=None)
         res = xs - X @ coef
         return float(res @ res), coef
@@ -167,7 +195,7 @@ def _kinked_vertex(ts: np.ndarray, xs: np.ndarray, kind: int, guess: float) -> t
     _, coef = fit(tc)
     if kind * coef[1] >= 0.0 or kind * coef[2] >= 0.0:  # not an extreme of that kind on both sides
         return None
-    return tc * scale, float(coef[0])
+    return tc * scale, float(coef[0]), _value_error(design(tc), np.array([1.0, 0.0, 0.0]))
 
 
 def _from_fit(fit: MapFit, common: dict, exact: bool = False) -> EnvelopeEstimate:

@@ -10,9 +10,12 @@ only make sigma-hat larger -- an overestimate, which is the safe side for a
 hysteresis.
 
 :class:`LatticeEstimator` gives q-hat, the encoder step, when the positions lie on a
-lattice: every step between consecutive samples since the smallest one appeared
-is an integer multiple of it (within float rounding), for at least
-:data:`LATTICE_MIN_STEPS` steps; else 0.
+lattice: the smallest step between consecutive samples, once at least
+:data:`LATTICE_FRACTION` of the last :data:`LATTICE_HISTORY` non-zero steps (and at
+least :data:`LATTICE_MIN_STEPS` of them) are integer multiples of it (within float
+rounding); else 0.  A new, smaller step is checked against the remembered steps at
+once, so a fast encoder whose one-count steps first appear near a rest has its
+q-hat there, not :data:`LATTICE_MIN_STEPS` slow steps later.
 
 Both are fed one sample at a time and depend only on the order of the samples, so
 the monitor (sample by sample) and ``sdfric analyze`` (a whole bag) get the same
@@ -37,6 +40,7 @@ Examples
 from __future__ import annotations
 
 import math
+from collections import deque
 
 import numpy as np
 
@@ -50,6 +54,8 @@ QUANTILE = 0.2
 LATTICE_MIN_STEPS = 50
 #: Fraction of the steps that must be integer multiples of q-hat.
 LATTICE_FRACTION = 0.99
+#: Non-zero steps remembered: a new candidate q-hat is checked against them.
+LATTICE_HISTORY = 512
 _MAX_COUNTS = 1e6  # a step of more counts than this is not an encoder's
 _BINS_PER_DECADE = 100
 _LOG_LOW, _LOG_HIGH = -16, 4  # window scales outside are clipped to the end bins
@@ -112,8 +118,19 @@ class LatticeEstimator:
     def __init__(self) -> None:
         self._prev: float | None = None
         self.step = math.inf  # the smallest non-zero step seen (the candidate q)
-        self.n_steps = 0  # non-zero steps checked against the candidate
-        self.n_on = 0  # of those, integer multiples of it
+        self._steps: deque[float] = deque(maxlen=LATTICE_HISTORY)  # the last non-zero steps
+        self._on: deque[bool] = deque(maxlen=LATTICE_HISTORY)  # whether each is a multiple of the candidate
+        self.n_on = 0  # of the remembered steps, integer multiples of the candidate
+
+    @property
+    def n_steps(self) -> int:
+        """Non-zero steps checked against the candidate (the remembered ones)."""
+        return len(self._steps)
+
+    @staticmethod
+    def _fits(d: float, q: float) -> bool:
+        counts = d / q
+        return counts <= _MAX_COUNTS and abs(counts - round(counts)) <= 1e-6 * max(1.0, counts)
 
     def update(self, x: float) -> None:
         prev, self._prev = self._prev, x
@@ -123,14 +140,16 @@ class LatticeEstimator:
         if d == 0.0:
             return
         q = self.step
-        if d < q * (1.0 - 1e-6):
-            # a smaller step: the new candidate; steps counted against the old one may fit it differently
-            self.n_steps = self.n_on = 0
+        if d < q * (1.0 - 1e-6):  # a smaller step: the new candidate, checked against the remembered steps
             self.step = q = d
-        self.n_steps += 1
-        counts = d / q
-        if counts <= _MAX_COUNTS and abs(counts - round(counts)) <= 1e-6 * max(1.0, counts):
-            self.n_on += 1
+            self._on = deque((self._fits(s, q) for s in self._steps), maxlen=LATTICE_HISTORY)
+            self.n_on = sum(self._on)
+        on = self._fits(d, q)
+        if len(self._on) == LATTICE_HISTORY:
+            self.n_on -= self._on[0]
+        self._steps.append(d)
+        self._on.append(on)
+        self.n_on += on
 
     def quantum(self) -> float:
         """q-hat [rad], or 0 when the positions are not on a lattice (or too few steps were seen)."""
