@@ -182,3 +182,18 @@ def test_refined_extrema_weigh_more_than_raw_samples_in_the_fit():
     assert r.errors[0] == 1.0 and r.at_rest and r.final_error == 1.0
     assert all(0.25 <= e <= 1.0 for e in r.errors), r.errors
     assert sum(e < 0.7 for e in r.errors[1:]) >= len(r.errors) // 2, r.errors  # a plateau's middle stays 1
+
+
+def test_a_reversal_into_a_creep_and_a_stick_is_not_extrapolated():
+    """E's last reversal (35.5 mrad) creeps 1 mrad and sticks: one side of it is no parabola, and a fit through
+    both sides put its vertex 5 mrad above every sample (2 of 20 noisy runs, then weighed as precise).  A vertex
+    beyond the noise and the sampling miss of the extreme sample falls back to the sample."""
+    from sdfric_ros.bench.estimator import _distort, _run
+    *_, t, x, _, _, truth, n_exact, _ = _run("E")
+    worst = 0.0
+    for seed in range(20):
+        e = estimate_envelope(t, _distort(x, np.random.default_rng(1000 * seed + 7), sigma=1e-4))
+        assert len(e.amplitudes) == n_exact, seed
+        worst = max(worst, float(np.max(np.abs(np.asarray(e.amplitudes) - truth.amplitudes))))
+        assert e.envelope == "concave", (seed, e.q_ci)
+    assert worst < 1e-3, worst

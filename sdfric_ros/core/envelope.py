@@ -62,7 +62,8 @@ import numpy as np
 from sdfric_ros.core.contracts import Envelope
 from sdfric_ros.core.halfcycle_fit import GROWTH_FACTOR, LINEAR_BAND, fit_map, point_class
 from sdfric_ros.core.halfcycles import (EnvelopeEstimate, _amplitudes, _data_centre, _Extreme, _from_fit,
-                                       _kinked_vertex, _rest_error, _Run, _vertex)
+                                       _buffer_window, _kinked_vertex, _plausible_vertex,
+                                       _rest_error, _Run, _vertex)
 from sdfric_ros.core.noise import LatticeEstimator, NoiseEstimator
 
 __all__ = ["LINEAR_BAND", "GROWTH_FACTOR", "K_SIGMA", "K_QUANTUM", "EnvelopeEstimate", "classify",
@@ -319,6 +320,8 @@ class EnvelopeEstimator:
         if stage1 is None:
             return ext.t, ext.x, 1.0
         t_peak, x_peak, curvature, error = stage1
+        if not _plausible_vertex(x_peak, ext.x, kind, h, curvature, ts):
+            return ext.t, ext.x, 1.0
         if width > 0.0:
             reach = math.sqrt(width / abs(curvature))
             lo2, hi2 = k, k
@@ -330,21 +333,9 @@ class EnvelopeEstimator:
                 ts2 = np.array([buf[i][0] for i in range(lo2, hi2 + 1)]) - ext.t
                 xs2 = np.array([buf[i][1] for i in range(lo2, hi2 + 1)])
                 second = _kinked_vertex(ts2, xs2, kind, t_peak) if ts2.size >= 6 else _vertex(ts2, xs2, kind)
-                if second is not None:
+                if second is not None and _plausible_vertex(second[1], ext.x, kind, h, curvature, ts2):
                     t_peak, x_peak, error = second[0], second[1], second[-1]
         return ext.t + t_peak, x_peak, max(error, MIN_RELATIVE_ERROR)
-
-    def _window(self, start: float, end: float, first_index: int) -> tuple[np.ndarray, np.ndarray]:
-        """The buffered times and positions from ``start`` to ``end`` (of the current run), oldest first."""
-        ts, xs = [], []
-        for s in reversed(self._buffer):
-            if s[0] > end:
-                continue
-            if s[0] < start or s[2] < first_index:
-                break
-            ts.append(s[0])
-            xs.append(s[1])
-        return np.asarray(ts[::-1]), np.asarray(xs[::-1])
 
     def _check_rest(self, run: _Run, t: float, x: float) -> None:
         """Sliding window of rest_time: spanning less than the hysteresis -> at rest from where it started."""
@@ -364,7 +355,7 @@ class EnvelopeEstimator:
             return
         if hi[0][1] - lo[0][1] > self._h:
             return
-        times, window = self._window(start, t, run.first_index)
+        times, window = _buffer_window(self._buffer, start, t, run.first_index)
         if window.size < 6:
             return
         centre = float(np.median(window))

@@ -133,6 +133,28 @@ def _vertex(ts: np.ndarray, xs: np.ndarray, kind: int) -> tuple[float, float, fl
         _value_error(V, np.array([u_peak * u_peak, u_peak, 1.0]))
 
 
+def _buffer_window(buffer, start: float, end: float, first_index: int) -> tuple[np.ndarray, np.ndarray]:
+    """The buffered ``(t, x, index)`` samples' times and positions from ``start`` to ``end`` (not before the
+    run's ``first_index``), oldest first."""
+    ts, xs = [], []
+    for s in reversed(buffer):
+        if s[0] > end:
+            continue
+        if s[0] < start or s[2] < first_index:
+            break
+        ts.append(s[0])
+        xs.append(s[1])
+    return np.asarray(ts[::-1]), np.asarray(xs[::-1])
+
+
+def _plausible_vertex(x_peak: float, x_sample: float, kind: int, h: float, curvature: float, ts: np.ndarray) -> bool:
+    """A fitted vertex lies within the noise (``h``) and the sampling miss (half the curvature times the largest
+    sample spacing squared) of the extreme sample; beyond, one side was no parabola (a reversal into a creep
+    and a stick) and the fit extrapolates."""
+    dt = float(np.max(np.diff(ts))) if ts.size > 1 else 0.0
+    return abs(x_peak - x_sample) <= h + 0.5 * abs(curvature) * dt * dt + 1e-12 * max(1.0, abs(x_sample))
+
+
 def _rest_error(scale: float, quantum: float, n: int, floor: float) -> float:
     """The rest position's standard error over one sample's: the median of ``n`` noisy samples, or a lattice
     value (an encoder's count: its rounding error stays), at least ``floor``, at most 1."""
