@@ -380,8 +380,9 @@ def test_two_joint_stand_in_driver_replaces_the_plant(domain, tmp_path):
     collector = harness.Collector(domain, states=False)
     node = collector.node
     env = harness.ros_env(domain)
-    procs = [harness.start(n, harness.node_command(n, [CONFIG / "point_A.yaml"]), env, tmp_path)
-             for n in ("controller", "monitor")]
+    # the monitor first, until it has sample 0: a reader matched on our side may not have matched us yet
+    # (discovery is two-sided; the plant's start-up rule holds 0.2 s for it, this stand-in re-sends instead)
+    procs = [harness.start("monitor", harness.node_command("monitor", [CONFIG / "point_A.yaml"]), env, tmp_path)]
     disk = PlantModel(config.disk, config.initial, control.sample_period)
     other = 1.5
     pub = node.create_publisher(JointState, "/joint_states", RELIABLE)
@@ -403,6 +404,20 @@ def test_two_joint_stand_in_driver_replaces_the_plant(domain, tmp_path):
 
     node.create_subscription(Float64MultiArray, "/effort_controller/commands", on_command, RELIABLE)
     try:
+        assert collector.spin_until(lambda: pub.get_subscription_count() >= 1, 60, procs)
+        sent = [0.0]
+
+        def monitor_has_sample_0() -> bool:
+            if (_status(collector, "monitor:").get("n_samples") or 0) >= 1:
+                return True
+            if time.monotonic() - sent[0] > 0.2:  # the monitor ignores the repeated stamp
+                sent[0] = time.monotonic()
+                publish()
+            return False
+
+        assert collector.spin_until(monitor_has_sample_0, 60, procs)
+        procs.append(harness.start("controller", harness.node_command("controller", [CONFIG / "point_A.yaml"]),
+                                   env, tmp_path))
         assert collector.spin_until(lambda: pub.get_subscription_count() >= 2, 60, procs)
         deadline = time.monotonic() + 120
         publish()
