@@ -144,11 +144,13 @@ class LatticeEstimator:
             self.step = q = d
             self._on = deque((self._fits(s, q) for s in self._steps), maxlen=LATTICE_HISTORY)
             self.n_on = sum(self._on)
-        on = self._fits(d, q)
-        if len(self._on) == LATTICE_HISTORY:
-            self.n_on -= self._on[0]
-        self._steps.append(d)
-        self._on.append(on)
+        counts = d / q  # self._fits(d, q), inline: this runs for every moving sample
+        on = counts <= _MAX_COUNTS and abs(counts - round(counts)) <= 1e-6 * max(1.0, counts)
+        steps, flags = self._steps, self._on
+        if len(flags) == LATTICE_HISTORY:
+            self.n_on -= flags[0]
+        steps.append(d)
+        flags.append(on)
         self.n_on += on
 
     def quantum(self) -> float:
