@@ -8,7 +8,8 @@ is closed (a last status, a finalized bag), destroyed and the context shut
 down.  The signal handler only *records* the request (:mod:`sdfric_ros.ros.signals`):
 no exception is ever raised inside a callback, so a signal cannot be
 swallowed by the executor, and the spin loop sees it within one
-``spin_once`` timeout (50 ms).
+``spin_once`` timeout (50 ms).  While it shuts down, a process switches the GIL every
+0.5 ms instead of 5 ms, so a busy worker thread cannot stretch the shutdown's rclpy calls into seconds.
 
 Errors: an :class:`~sdfric_ros.core.errors.InputError` (a bad parameter, a
 malformed params file, an unusable bag) prints one line ``<prog>: error: ...``
@@ -32,6 +33,8 @@ from sdfric_ros.ros.signals import STOP, StopRequest
 
 __all__ = ["RELIABLE", "RELIABLE_ALL", "StopRequest", "make_executor", "spin", "run", "Body"]
 
+#: The GIL switch interval [s] while a process shuts down (Python's default is 5 ms).
+SHUTDOWN_SWITCH_INTERVAL = 5e-4
 #: Reliable, keep-last 1000: publishers and the lockstep's own subscriptions.
 RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 #: Reliable, keep-all: readers that must see every message even while they lag (monitor, recorder, replay).
@@ -119,6 +122,10 @@ def run(prog: str, build: Callable[[Sequence[str]], "Node | Sequence[Node]"], ar
     except Exception as exc:  # one line, never a traceback: InputError exit 2, anything else exit 1
         code = _report(prog, exc)
     stop.ignore()
+    # a busy worker thread (the monitor's theory) would take the GIL for a whole 5 ms switch interval after each
+    # of the hundreds of GIL-releasing rclpy calls below: seconds of shutdown on a loaded machine (measured: 300
+    # such round trips 1.15 s at 5 ms, 0.08-0.2 s at 0.5 ms under two busy processes)
+    sys.setswitchinterval(min(sys.getswitchinterval(), SHUTDOWN_SWITCH_INTERVAL))
     for node in nodes:
         try:
             if hasattr(node, "close"):
