@@ -320,7 +320,7 @@ class EnvelopeEstimator:
         if stage1 is None:
             return ext.t, ext.x, 1.0
         t_peak, x_peak, curvature, error = stage1
-        if not _plausible_vertex(x_peak, ext.x, kind, h, curvature, ts):
+        if not _plausible_vertex(x_peak, ext.x, h, curvature, ts):
             return ext.t, ext.x, 1.0
         if width > 0.0:
             reach = math.sqrt(width / abs(curvature))
@@ -333,7 +333,7 @@ class EnvelopeEstimator:
                 ts2 = np.array([buf[i][0] for i in range(lo2, hi2 + 1)]) - ext.t
                 xs2 = np.array([buf[i][1] for i in range(lo2, hi2 + 1)])
                 second = _kinked_vertex(ts2, xs2, kind, t_peak) if ts2.size >= 6 else _vertex(ts2, xs2, kind)
-                if second is not None and _plausible_vertex(second[1], ext.x, kind, h, curvature, ts2):
+                if second is not None and _plausible_vertex(second[1], ext.x, h, curvature, ts2):
                     t_peak, x_peak, error = second[0], second[1], second[-1]
         return ext.t + t_peak, x_peak, max(error, MIN_RELATIVE_ERROR)
 

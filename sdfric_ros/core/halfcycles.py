@@ -147,7 +147,7 @@ def _buffer_window(buffer, start: float, end: float, first_index: int) -> tuple[
     return np.asarray(ts[::-1]), np.asarray(xs[::-1])
 
 
-def _plausible_vertex(x_peak: float, x_sample: float, kind: int, h: float, curvature: float, ts: np.ndarray) -> bool:
+def _plausible_vertex(x_peak: float, x_sample: float, h: float, curvature: float, ts: np.ndarray) -> bool:
     """A fitted vertex lies within the noise (``h``) and the sampling miss (half the curvature times the largest
     sample spacing squared) of the extreme sample; beyond, one side was no parabola (a reversal into a creep
     and a stick) and the fit extrapolates."""
@@ -175,7 +175,8 @@ def _value_error(X: np.ndarray, g: np.ndarray) -> float:
 
 def _kinked_vertex(ts: np.ndarray, xs: np.ndarray, kind: int, guess: float
                    ) -> tuple[float, float, float] | None:
-    """``(t, x, relative error)`` of the extreme of two parabolas meeting with zero slope at t: a reversal under Coulomb friction.
+    """``(t, x, relative error)`` of the extreme of two parabolas meeting with zero slope at t: a reversal
+    under Coulomb friction.
 
     The friction torque flips with the velocity, so the deceleration before a reversal differs from the
     acceleration after it by 2 fC / m: the curvature jumps at the extreme.  For a given t the model
