@@ -142,7 +142,9 @@ def test_replay_publishes_every_message_and_a_subscriber_gets_the_analyze_verdic
 
 def test_replay_bad_input_is_one_line(tmp_path, domain):
     env = ros_env(domain)
-    for argv, words in ((["/no/such/bag"], "does not exist"), ([str(tmp_path), "--rate", "-2"], "--rate")):
+    for argv, words in ((["/no/such/bag"], "does not exist"), ([str(tmp_path), "--rate", "-2"], "--rate"),
+                        ([str(tmp_path), "--ack-timeout", "nan"], "--ack-timeout = nan must be in [0, 86400] s"),
+                        ([str(tmp_path), "--ack-timeout=-1"], "--ack-timeout")):
         r = subprocess.run([sys.executable, "-m", "sdfric_ros.ros.replay", *argv], env=env, capture_output=True,
                            text=True, timeout=120)
         assert r.returncode == 2 and r.stderr.startswith("replay: error: ") and r.stderr.count("\n") == 1, r.stderr

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Callable, Iterable, Sequence
 
 from sdfric_ros.core.diagnostics import from_text, to_text
+from sdfric_ros.core.errors import RuntimeFailure
 
 DOMAIN_RANGE = range(10, 40)
 LOCK_DIR = Path(os.environ.get("TMPDIR", "/tmp"))
@@ -297,6 +298,18 @@ class Collector:
                 self.executor.spin_once(timeout_sec=0.05)
                 return condition()
         return False
+
+    def call(self, srv_type, name: str, request, timeout: float = 60.0, unanswered=None):
+        """A service's answer, re-sending an unanswered request (:func:`sdfric_ros.ros.remote.call_until_answered`)."""
+        from sdfric_ros.ros.remote import call_until_answered
+        client = self.node.create_client(srv_type, name)
+        try:
+            if not self.spin_until(client.service_is_ready, timeout):
+                raise RuntimeFailure(f"no service {name} within {timeout:g} s")
+            return call_until_answered(client, request, lambda: self.executor.spin_once(timeout_sec=0.02),
+                                       timeout=timeout, unanswered=unanswered)
+        finally:
+            self.node.destroy_client(client)
 
     def close(self) -> None:
         self.executor.shutdown()

@@ -13,11 +13,12 @@ from __future__ import annotations
 
 import os
 import time
+from typing import Callable
 
 from sdfric_ros.core.diagnostics import from_text
 from sdfric_ros.core.errors import RuntimeFailure, UsageError
 
-__all__ = ["TRANSITIONS", "list_parameters", "get_parameters", "set_parameter", "lifecycle_state",
+__all__ = ["TRANSITIONS", "call_until_answered", "list_parameters", "get_parameters", "set_parameter", "lifecycle_state",
            "change_state"]
 
 #: ``sdfric lifecycle NODE TRANSITION``: the transitions a lifecycle node takes from its primary states.
@@ -70,29 +71,41 @@ class _Session:
         return client
 
     def call(self, srv_type, name: str, request, *, unanswered=None):
-        """The service's answer; an unanswered request is re-sent every ``retry`` seconds until the timeout.
+        """The service's answer: :func:`call_until_answered` with this session's timeout and retry."""
+        return call_until_answered(self._client(srv_type, name), request,
+                                   lambda: self.executor.spin_once(timeout_sec=0.05), timeout=self.timeout,
+                                   retry=self.retry, unanswered=unanswered)
 
-        ``unanswered()``, if given, is asked first whether the request took effect anyway (its result
-        is then returned instead of re-sending: for requests that must not be repeated blindly).
-        """
-        client = self._client(srv_type, name)
-        deadline = time.monotonic() + self.timeout
-        while True:
-            future = client.call_async(request)
-            resend = time.monotonic() + self.retry
-            while not future.done():
-                now = time.monotonic()
-                if now > deadline:
-                    raise RuntimeFailure(f"{name} did not answer within {self.timeout:g} s")
-                if now > resend:
-                    break
-                self.executor.spin_once(timeout_sec=0.05)
-            if future.done():
-                return future.result()
-            if unanswered is not None:
-                took_effect = unanswered()
-                if took_effect is not None:
-                    return took_effect
+
+def call_until_answered(client, request, spin_once: Callable[[], None], *, timeout: float, retry: float = 1.0,
+                        unanswered: Callable[[], object] | None = None):
+    """The answer of a ready service client, the request re-sent every ``retry`` seconds until ``timeout``.
+
+    A server may not have matched the client's response reader when the first request arrives (it then
+    drops the answer: rmw_fastrtps waits only 100 ms for that match, ``service_is_ready`` sees only the
+    request side), so an unanswered request is sent again.  ``unanswered()``, if given, is asked first
+    whether the request took effect anyway; its result, if not None, is returned instead of re-sending
+    (for requests that must not be repeated blindly).  ``spin_once`` spins the client's executor.
+    A :class:`~sdfric_ros.core.errors.RuntimeFailure` when there is no answer by ``timeout``.
+    """
+    deadline = time.monotonic() + timeout
+    while True:
+        future = client.call_async(request)
+        resend = time.monotonic() + retry
+        while not future.done():
+            now = time.monotonic()
+            if now > deadline:
+                raise RuntimeFailure(f"{client.srv_name} did not answer within {timeout:g} s")
+            if now > resend:
+                break
+            spin_once()
+        if future.done():
+            return future.result()
+        client.remove_pending_request(future)
+        if unanswered is not None:
+            took_effect = unanswered()
+            if took_effect is not None:
+                return took_effect
 
 
 def list_parameters(node: str, *, timeout: float = 10.0) -> list[str]:

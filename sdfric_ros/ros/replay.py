@@ -1,6 +1,7 @@
 """``replay``: publish a bag's topics into the ROS graph with their recorded timing.
 
     ros2 run sdfric_ros replay BAG [--rate F] [--clock] [--topics T ...] [--wait-subscribers N]
+                                   [--wait-timeout S] [--ack-timeout S]
 
 Messages go out in receive-time order as the recorded CDR bytes (serialized
 publishing: no decode, byte-identical), spaced by their recorded receive
@@ -13,8 +14,12 @@ computes from the header stamps, hence its verdict equals ``sdfric analyze``
 of the same bag.  By default the replay waits (``--wait-timeout``) until the
 JointState topics have a matched reader (``--wait-subscribers 0``: start at
 once; messages published before a reader matched are lost to it), and at the
-end it reports the messages published and whether every reader acknowledged
-them.  SIGINT/SIGTERM stop the replay cleanly.
+end it waits up to ``--ack-timeout`` seconds for every reader to acknowledge
+them (a reliable writer learns of a lost sample at its next heartbeat, every
+3 s with Fast DDS's defaults, so a reader that lags behind a full-speed replay
+on a busy machine can take several of them) and reports the messages published
+and whether every reader acknowledged them.  SIGINT/SIGTERM stop the replay
+cleanly, in the acknowledgement wait too.
 
 Exit status: 0 done; 1 not all messages acknowledged, or no subscriber within the timeout; 2 bad input (one
 line ``replay: error: ...``); 130 interrupted.
@@ -40,6 +45,9 @@ __all__ = ["build_parser", "Replay", "main"]
 
 PROG = "replay"
 
+#: ``--ack-timeout``'s default [s]: ten of Fast DDS's default 3 s heartbeat periods.
+ACK_TIMEOUT = 30.0
+
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:
@@ -57,6 +65,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "none) have N subscribers each [default 1; 0: start at once]")
     p.add_argument("--wait-timeout", type=float, default=30.0, metavar="S",
                    help="give up waiting for subscribers after S seconds [default 30]")
+    p.add_argument("--ack-timeout", type=float, default=ACK_TIMEOUT, metavar="S",
+                   help="at the end, wait up to S seconds for every reader to acknowledge every message "
+                        f"[default {ACK_TIMEOUT:g}]")
     return p
 
 
@@ -81,6 +92,8 @@ class Replay:
             raise UsageError(f"--wait-subscribers = {args.wait_subscribers} must be >= 0 (0: do not wait)")
         if not args.wait_timeout > 0.0:
             raise UsageError(f"--wait-timeout = {args.wait_timeout!r} must be > 0 [s]")
+        if not 0.0 <= args.ack_timeout <= 86400.0:
+            raise UsageError(f"--ack-timeout = {args.ack_timeout!r} must be in [0, 86400] s")
         bag = read_bag(args.bag, topics=args.topics)
         if args.topics:
             missing = [t for t in args.topics if t not in bag.topics]
@@ -133,9 +146,21 @@ class Replay:
                 raise RuntimeFailure(f"fewer than {n} subscribers after {self.args.wait_timeout:g} s")
             stop.wait(0.02)
 
+    def _wait_for_acks(self, stop: StopRequest) -> bool:
+        """Whether every reader acknowledged every message within ``--ack-timeout`` (waited in short slices: a
+        stop request ends the wait)."""
+        from rclpy.duration import Duration
+        pending = [*self.pubs.values(), *([self.clock_pub] if self.clock_pub else [])]
+        deadline = time.monotonic() + self.args.ack_timeout
+        while True:
+            pending = [p for p in pending if not p.wait_for_all_acked(Duration(seconds=0.0))]
+            left = deadline - time.monotonic()
+            if not pending or left <= 0.0 or stop.is_set():
+                return not pending
+            pending[0].wait_for_all_acked(Duration(seconds=min(left, 0.2)))
+
     def publish(self, node: Node, stop: StopRequest) -> int:
         """Publish every message in receive-time order with the recorded spacing / ``--rate``; 130 if stopped."""
-        from rclpy.duration import Duration
         self._wait_for_subscribers(stop)
         streams = [[(ts, i, t, d) for i, (ts, d) in enumerate(self.bag.messages[t])] for t in self.topics]
         rate = self.args.rate
@@ -158,11 +183,15 @@ class Replay:
                 last_clock = ts
             self.pubs[topic].publish(data)
             self.sent += 1
-        acked = all([p.wait_for_all_acked(Duration(seconds=10))
-                     for p in [*self.pubs.values(), *([self.clock_pub] if self.clock_pub else [])]])
+        acked = self._wait_for_acks(stop)
         readers = {t: p.get_subscription_count() for t, p in self.pubs.items()}
-        delivery = ("every one acknowledged by every reader" if acked else
-                    "NOT all acknowledged within 10 s (a reader left or lags)")
+        if acked:
+            delivery = "every one acknowledged by every reader"
+        elif stop.is_set():
+            delivery = "stopped before every reader acknowledged every one"
+        else:
+            delivery = f"NOT all acknowledged within {self.args.ack_timeout:g} s (a reader left or lags)"
+
         print(f"{PROG}: published {self.sent} messages from {self.bag.path}; {delivery}; readers per topic: "
               + ", ".join(f"{t} {n}" for t, n in readers.items()), file=sys.stderr)
         if not acked and not interrupted:
