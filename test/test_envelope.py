@@ -184,6 +184,21 @@ def test_refined_extrema_weigh_more_than_raw_samples_in_the_fit():
     assert sum(e < 0.7 for e in r.errors[1:]) >= len(r.errors) // 2, r.errors  # a plateau's middle stays 1
 
 
+def test_a_reversal_short_of_the_setpoint_is_the_last_amplitude():
+    """A half-cycle that ends short of the setpoint sticks for good: nothing may follow its (negative) amplitude.
+
+    At E with sigma = 3e-4 the last 1 mrad creep was sometimes confirmed as a reversal just before the rest
+    was found, and the rest position was then added as one more half-cycle of the opposite sign (an
+    outlier of 70 mrad against the map: undecided; seed 4007 of the estimator benchmark)."""
+    from sdfric_ros.bench.estimator import _distort, _run
+    *_, t, x, _, _, truth, n_exact, _ = _run("E")
+    for seed in (4007, *range(20_000, 20_030)):
+        e = estimate_envelope(t, _distort(x, np.random.default_rng(seed), sigma=3e-4))
+        a = np.asarray(e.amplitudes)
+        assert np.all(a[:-1] > 0.0), (seed, a)  # only the last may fall short of the setpoint
+        assert abs(a.size - n_exact) <= 1 and e.envelope == "concave", (seed, a.size, e.q_ci)
+
+
 def test_a_reversal_into_a_creep_and_a_stick_is_not_extrapolated():
     """E's last reversal (35.5 mrad) creeps 1 mrad and sticks: one side of it is no parabola, and a fit through
     both sides put its vertex 5 mrad above every sample (2 of 20 noisy runs, then weighed as precise).  A vertex

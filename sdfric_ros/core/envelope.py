@@ -439,6 +439,13 @@ class EnvelopeEstimator:
                                 f"{estimated:.6g} rad: amplitudes measured about the data's centre")
                 setpoint = estimated
         amplitudes, times = _amplitudes(extrema, kinds, setpoint)
+        final, spread = run.at_rest and run.final is not None, run.final_spread
+        if final and len(amplitudes) >= 2 and amplitudes[-2] <= 0.0:
+            # the last reversal did not cross the setpoint: the disk stuck there for good (no torque the stick
+            # band allows restarts it), so the rest position ends no further half-cycle -- a creep of the noise
+            # confirmed as that reversal just before the rest
+            del amplitudes[-1], times[-1]
+            final, spread = False, max(spread, abs(run.extrema[-1][1] - run.centre))
         t0 = run.t0
         common = dict(amplitudes=tuple(amplitudes), amplitude_times=tuple(t - t0 for t in times),
                       t_rest=None if run.t_rest is None else run.t_rest - t0,
@@ -454,10 +461,10 @@ class EnvelopeEstimator:
         relative = np.ones(a.size)
         if amplitude_std > 0.0:  # exact data: equal weights
             relative[:len(run.errors)] = run.errors[:a.size]
-            if run.at_rest and run.final is not None:
+            if final:
                 relative[-1] = run.final_error
-        if run.at_rest and run.final_spread > 0.0 and amplitude_std > 0.0:
-            relative[-1] = math.hypot(relative[-1], run.final_spread / amplitude_std)
+        if run.at_rest and spread > 0.0 and amplitude_std > 0.0:
+            relative[-1] = math.hypot(relative[-1], spread / amplitude_std)
         fit = fit_map(a, amplitude_std=amplitude_std, relative_std=relative)
         # noise-free data (noise=0: an exact simulation) leave no doubt: the point estimate's class is the class
         return _from_fit(fit, common, exact=self.fixed_noise == 0.0)
