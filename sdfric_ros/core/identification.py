@@ -272,6 +272,8 @@ def with_envelope(ident: Identification, r: float | None, r_ci: tuple[float, flo
     """
     from dataclasses import replace
 
+    from scipy.optimize import brentq
+
     from sdfric_ros.core.parameters import ControlParameters, DiskParameters
     from sdfric_ros.core.stability import characteristic_si, half_cycle_ratio
     if (ident.inertia is None or ident.inertia <= 0.0 or r is None or r_ci is None or not kp or kp <= 0.0
@@ -294,16 +296,12 @@ def with_envelope(ident: Identification, r: float | None, r_ci: tuple[float, flo
             hi *= 2.0
         else:
             return None
-        for _ in range(200):
-            mid = 0.5 * (lo + hi)
-            value = ratio(m, mid) - target
-            if not math.isfinite(value) or value < 0.0:
-                hi = mid
-            else:
-                lo = mid
-            if hi - lo <= 1e-14 * max(hi, 1e-300):
-                break
-        return 0.5 * (lo + hi)
+        def excess(b: float) -> float:  # a non-finite ratio counts as too much damping (the bracket's high side)
+            value = ratio(m, b) - target
+            return value if math.isfinite(value) else -1.0
+        if f_lo == 0.0:
+            return lo
+        return float(brentq(excess, lo, hi, xtol=1e-300, rtol=1e-14, maxiter=200))  # ~10 ratios, not ~50
 
     m = ident.inertia
     b = solve(m, r)

@@ -75,6 +75,7 @@ class NoiseEstimator:
         self._x2: float | None = None
         self._x3: float | None = None
         self._window: list[float] = []
+        self._sigma: float | None = None  # sigma() of the windows so far (it changes only when one is added)
 
     def update(self, x: float) -> bool:
         """Feed one position; True when a window was completed (sigma-hat may have changed)."""
@@ -95,6 +96,7 @@ class NoiseEstimator:
 
     def _add(self, scale: float) -> None:
         self.n_windows += 1
+        self._sigma = None
         if scale <= 0.0:
             self.zero_windows += 1
             return
@@ -103,13 +105,14 @@ class NoiseEstimator:
 
     def sigma(self) -> float | None:
         """sigma-hat [rad] (None before the first window; 0 when the quantile window is noise-free)."""
-        if self.n_windows == 0:
-            return None
-        rank = QUANTILE * (self.n_windows - 1)
-        if rank < self.zero_windows:
-            return 0.0
-        k = int(np.searchsorted(np.cumsum(self.counts), rank - self.zero_windows, side="right"))
-        return 10.0 ** (_LOG_LOW + (min(k, _N_BINS - 1) + 0.5) / _BINS_PER_DECADE)
+        if self._sigma is None and self.n_windows:  # asked for every sample (the identifier): computed once a window
+            rank = QUANTILE * (self.n_windows - 1)
+            if rank < self.zero_windows:
+                self._sigma = 0.0
+            else:
+                k = int(np.searchsorted(np.cumsum(self.counts), rank - self.zero_windows, side="right"))
+                self._sigma = 10.0 ** (_LOG_LOW + (min(k, _N_BINS - 1) + 0.5) / _BINS_PER_DECADE)
+        return self._sigma
 
 
 class LatticeEstimator:

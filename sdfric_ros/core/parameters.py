@@ -72,6 +72,11 @@ def check_real(name: str, value: object, *, low: float | None = None, high: floa
     Traceback (most recent call last):
     ParameterError: tau = 0 is out of range: allowed tau > 0 (finite)
     """
+    # the common case, checked without building the message (parameters are built in loops: a root search)
+    if type(value) is float and math.isfinite(value) \
+            and (low is None or value > low or (value == low and not low_open)) \
+            and (high is None or value < high or (value == high and not high_open)):
+        return value
     allowed = describe_range(name, low=low, high=high, low_open=low_open, high_open=high_open,
                              allow_inf=allow_inf)
     if isinstance(value, bool):
