@@ -212,3 +212,24 @@ def test_a_reversal_into_a_creep_and_a_stick_is_not_extrapolated():
         worst = max(worst, float(np.max(np.abs(np.asarray(e.amplitudes) - truth.amplitudes))))
         assert e.envelope == "concave", (seed, e.q_ci)
     assert worst < 1e-3, worst
+
+
+def test_the_map_fit_never_ends_far_worse_than_the_true_map():
+    """Gauss-Newton from the pairs' line overshot on 0.2 % of noisy sequences (r = 2.26 fitted for a true 1.09):
+    a step is halved until the weighted residuals do not grow, so no fit ends far from the data."""
+    from sdfric_ros.core.halfcycle_fit import fit_map, sequence
+    rng = np.random.default_rng(2026)
+    checked = 0
+    for _ in range(1500):
+        n, r, c = int(rng.integers(6, 40)), float(rng.uniform(0.85, 1.3)), float(rng.uniform(0.0, 0.05))
+        exact = sequence(0.4, r, c, n)
+        if not np.all(np.abs(exact) < 50.0):
+            continue
+        sigma = float(rng.choice([1e-4, 1e-3, 3e-3, 1e-2]))
+        y = exact + rng.normal(0.0, sigma, n)
+        fit = fit_map(y, amplitude_std=sigma)
+        fitted = sequence(fit.first_amplitude, fit.r, fit.c, n)
+        assert np.all(np.isfinite(fitted)) and np.sum((y - fitted) ** 2) <= 4.0 * np.sum((y - exact) ** 2), \
+            (n, r, c, sigma, fit.r)
+        checked += 1
+    assert checked > 1100

@@ -180,6 +180,14 @@ def _fit_map(y: np.ndarray, amplitude_std: float, relative_std: np.ndarray | Non
         step, *_ = np.linalg.lstsq(J * sw[:, None], res * sw, rcond=None)
         if not np.all(np.isfinite(step)):
             break
+        # a Gauss-Newton step may overshoot where r^k is far from linear (r well above 1): halve it until the
+        # weighted squared residuals do not grow
+        before = float(np.sum(w * res * res))
+        for _ in range(30):
+            trial = y - sequence(*(theta + step), n)
+            if np.all(np.isfinite(trial)) and float(np.sum(w * trial * trial)) <= before:
+                break
+            step = 0.5 * step
         theta = theta + step
         if np.all(np.abs(step) <= 1e-13 * np.maximum(1.0, np.abs(theta))):
             break
