@@ -24,6 +24,7 @@ Examples
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -68,7 +69,7 @@ class MapFit:
 
     @property
     def t_quantile(self) -> float:
-        return float(stats.t.ppf(0.5 + _LEVEL / 2, self.dof)) if self.dof > 0 else math.inf
+        return _t_quantile(self.dof) if self.dof > 0 else math.inf
 
     def _interval(self, value: float, grad: np.ndarray) -> tuple[float, float] | None:
         if self.dof <= 0 or not np.all(np.isfinite(self.cov)):
@@ -115,6 +116,12 @@ class MapFit:
         """The interval of ``L(k) = (1 - r) A_0 - k c``: q > k  <=>  L(k) > 0 where c > 0."""
         a0, r = self.first_amplitude, self.r
         return self._interval((1.0 - r) * a0 - k * self.c, np.array([1.0 - r, -a0, -k]))
+
+
+@functools.lru_cache(maxsize=256)
+def _t_quantile(dof: int) -> float:
+    """Student's t quantile of the intervals' level (scipy's ppf costs ~0.2 ms; every status asks for it)."""
+    return float(stats.t.ppf(0.5 + _LEVEL / 2, dof))
 
 
 def sequence(first: float, r: float, c: float, n: int) -> np.ndarray:
