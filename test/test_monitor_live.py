@@ -62,3 +62,23 @@ def test_replay_at_full_speed_delivers_every_message(domain, tmp_path):
             assert len(collector.samples.stamps) == 3000
         finally:
             collector.close()
+
+
+def test_replay_stopped_by_sigint_reports_what_it_published(domain, tmp_path):
+    import re
+    import signal
+    bag = write_bag(tmp_path / "bag", drive("A", duration=3.0), parameters=loop_parameters("A"))
+    collector = harness.Collector(domain)
+    try:
+        rep = harness.start("replay", [sys.executable, "-m", "sdfric_ros.ros.replay", str(bag), "--ros-args"],
+                            harness.ros_env(domain), tmp_path)
+        assert collector.spin_until(lambda: len(collector.samples.stamps) >= 100, 120, [rep]), rep.output()
+        rep.terminate(signal.SIGINT, timeout=30.0)
+        out = rep.output()
+        assert rep.popen.returncode == 130 and "Traceback" not in out, out
+        (line,) = [ln for ln in out.splitlines() if "published" in ln]
+        sent = int(re.search(r"published (\d+) messages", line).group(1))
+        assert len(collector.samples.stamps) <= sent < 3001, line
+        assert "stopped before every reader acknowledged" in line or "every one acknowledged" in line, line
+    finally:
+        collector.close()

@@ -300,7 +300,7 @@ class Collector:
         return False
 
     def call(self, srv_type, name: str, request, timeout: float = 60.0, unanswered=None):
-        """A service's answer, re-sending an unanswered request (:func:`sdfric_ros.ros.remote.call_until_answered`)."""
+        """A service's answer, an unanswered request re-sent (:func:`sdfric_ros.ros.remote.call_until_answered`)."""
         from sdfric_ros.ros.remote import call_until_answered
         client = self.node.create_client(srv_type, name)
         try:

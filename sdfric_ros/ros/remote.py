@@ -18,8 +18,8 @@ from typing import Callable
 from sdfric_ros.core.diagnostics import from_text
 from sdfric_ros.core.errors import RuntimeFailure, UsageError
 
-__all__ = ["TRANSITIONS", "call_until_answered", "list_parameters", "get_parameters", "set_parameter", "lifecycle_state",
-           "change_state"]
+__all__ = ["TRANSITIONS", "call_until_answered", "list_parameters", "get_parameters", "set_parameter",
+           "lifecycle_state", "change_state"]
 
 #: ``sdfric lifecycle NODE TRANSITION``: the transitions a lifecycle node takes from its primary states.
 TRANSITIONS = ("configure", "activate", "deactivate", "cleanup", "shutdown")

@@ -184,14 +184,14 @@ class Replay:
             self.pubs[topic].publish(data)
             self.sent += 1
         acked = self._wait_for_acks(stop)
+        interrupted = interrupted or stop.is_set()  # a stop during the acknowledgement wait too
         readers = {t: p.get_subscription_count() for t, p in self.pubs.items()}
         if acked:
             delivery = "every one acknowledged by every reader"
-        elif stop.is_set():
+        elif interrupted:
             delivery = "stopped before every reader acknowledged every one"
         else:
             delivery = f"NOT all acknowledged within {self.args.ack_timeout:g} s (a reader left or lags)"
-
         print(f"{PROG}: published {self.sent} messages from {self.bag.path}; {delivery}; readers per topic: "
               + ", ".join(f"{t} {n}" for t, n in readers.items()), file=sys.stderr)
         if not acked and not interrupted:
