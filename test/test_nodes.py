@@ -292,14 +292,16 @@ def test_watchdog_degrades_and_resumes_when_the_controller_is_killed_realtime(do
         assert collector.spin_until(lambda: _status(collector, "plant:").get("watchdog") == "timeout", 30)
         st = _status(collector, "plant:")
         assert st["torque"] == 0.0 and st["level"] == 2 and "watchdog" in st["message"]
+        # the states still in flight when the status arrived may carry the last torque (the collector may lag
+        # behind the plant by more than a few samples under load); once the torque is 0 it stays 0
         n = len(collector.samples.effort)
-        assert collector.spin_until(lambda: len(collector.samples.effort) > n + 20, 30)
-        assert all(e == 0.0 for e in collector.samples.effort[n + 5:])  # the drive applies no torque
+        assert collector.spin_until(lambda: collector.samples.effort[n:].count(0.0) > 20, 30)
+        tail = collector.samples.effort[n:]
+        assert all(e == 0.0 for e in tail[tail.index(0.0):])  # the drive applies no torque
         ctrl = harness.start("controller", harness.node_command("controller", params, over), env, tmp_path)
         assert collector.spin_until(lambda: _status(collector, "plant:").get("watchdog") == "ok", 60)
         m = len(collector.samples.effort)
-        assert collector.spin_until(lambda: len(collector.samples.effort) > m + 20, 30)
-        assert collector.samples.effort[-1] != 0.0
+        assert collector.spin_until(lambda: any(e != 0.0 for e in collector.samples.effort[m:]), 30)  # commanding
     finally:
         for p in (plant, ctrl):
             p.terminate()

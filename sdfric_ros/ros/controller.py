@@ -221,8 +221,8 @@ class ControllerNode(LifecycleNodeMixin, ParameterizedNode):
         self.sample_ages.add(age)
         if age > self.tau:
             self.stale += 1
-            self.get_logger().warn(f"state is {age * 1e3:.3g} ms old (> tau = {self.tau * 1e3:g} ms): "
-                                   "command from a stale sample", throttle_duration_sec=1.0)
+            self.log_throttled("warn", "stale", lambda: f"state is {age * 1e3:.3g} ms old (> tau = "
+                               f"{self.tau * 1e3:g} ms): command from a stale sample", 1.0)
         self._send(self.logic.command(x), stamp)
 
     def _publish_diagnostics(self) -> None:

@@ -148,9 +148,9 @@ class MonitorNode(ParameterizedNode):
         tau = self._control_value("sample_period")
         if delay > MAX_THEORY_DELAY * tau:
             if self.measured_delay is not None or not self.delay_refused:
-                self.get_logger().warn(f"measured loop delay {delay * 1e3:.3g} ms is more than {MAX_THEORY_DELAY} "
-                                       f"sample periods: the theory keeps input_delay = {self.p('input_delay'):g} s",
-                                       throttle_duration_sec=5.0)
+                self.log_throttled("warn", "delay", f"measured loop delay {delay * 1e3:.3g} ms is more than "
+                                   f"{MAX_THEORY_DELAY} sample periods: the theory keeps input_delay = "
+                                   f"{self.p('input_delay'):g} s", 5.0)
             self.delay_refused = True
             if self.measured_delay is not None:
                 self.measured_delay = None
@@ -168,7 +168,7 @@ class MonitorNode(ParameterizedNode):
         try:
             self.logic.set_parameters(*self._theory_inputs())
         except InputError as exc:  # e.g. a followed value the theory refuses: keep the last theory, say why
-            self.get_logger().error(f"theory not updated: {exc}", throttle_duration_sec=5.0)
+            self.log_throttled("error", "theory", f"theory not updated: {exc}", 5.0)
             return
         if self.logic.control.setpoint != old_setpoint:  # a new setpoint: a new run about it
             self.logic.estimator.setpoint = self.logic.control.setpoint

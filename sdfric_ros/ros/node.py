@@ -10,6 +10,7 @@ reason, and offers the one drop-count-and-warn path for incoming messages.
 from __future__ import annotations
 
 import os
+import time
 from typing import Callable, Iterable, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -80,6 +81,7 @@ class ParameterizedNode(Node):
             raise StartupError(f"parameter {reason}")
         self.add_on_set_parameters_callback(self._check_parameters)
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._log_due: dict[str, float] = {}  # log_throttled: when each key may log again (time.monotonic)
 
     def _cross_check(self, changes: dict) -> str | None:
         """A rule between two parameters: static_friction (unless -1) >= coulomb_friction."""
@@ -91,6 +93,20 @@ class ParameterizedNode(Node):
             return (f"static_friction = {fs:g} is below coulomb_friction = {fc:g}: allowed static_friction >= "
                     "coulomb_friction, or -1 (equal to it)")
         return None
+
+    def log_throttled(self, severity: str, key: str, message: str | Callable[[], str], period: float) -> None:
+        """Log ``message`` (``severity`` ``warn``/``error``...) at most once per ``period`` seconds per ``key``.
+
+        rclpy's ``throttle_duration_sec`` finds its caller with :mod:`inspect` on every call, logged or
+        not: 0.76 ms measured here, most of a 1 ms realtime tick that meets a stale state.  This checks the
+        time first; a callable ``message`` is only formatted when it is logged.
+        """
+        now = time.monotonic()
+        due = self._log_due.get(key)
+        if due is not None and now < due:
+            return
+        self._log_due[key] = now + period
+        getattr(self.get_logger(), severity)(message() if callable(message) else message)
 
     def close(self) -> None:
         """Called once before the node is destroyed (override to publish a last status)."""
@@ -126,7 +142,7 @@ class ParameterizedNode(Node):
             return (reading.stamp_ns, *joint_values(reading, reader.joint, names))
         except Dropped as exc:
             drops.add(exc.kind)
-            self.get_logger().warn(f"dropped joint state: {exc}", throttle_duration_sec=1.0)
+            self.log_throttled("warn", "dropped joint state", f"dropped joint state: {exc}", 1.0)
             return None
 
     def command_value(self, data: bytes, drops: DropCounter) -> float | None:
@@ -146,7 +162,7 @@ class ParameterizedNode(Node):
             return check_command(values), stamp
         except Dropped as exc:
             drops.add(exc.kind)
-            self.get_logger().warn(f"dropped command: {exc}", throttle_duration_sec=1.0)
+            self.log_throttled("warn", "dropped command", f"dropped command: {exc}", 1.0)
             return None
 
     def _check_parameters(self, params: list[Parameter]) -> SetParametersResult:
