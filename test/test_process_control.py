@@ -43,8 +43,8 @@ def test_sigint_and_sigterm_stop_every_node_within_a_second_under_load(tmp_path)
 def _check_stops(stops) -> None:
     """Every stop clean with status 0; typically well within a second, and none slower than 2 s.
 
-    Traced under this load, a node's own shutdown (signal to ``os._exit``) took at most 71 ms in 20 stops;
-    the kernel's teardown of the exited process then took up to 1.3 s once in 20 (0.45 s another time), so a
+    Traced under this load, a monitor's own shutdown (signal to ``os._exit``) took at most 71 ms in 20 stops,
+    the process was gone up to 0.45 s later (the kernel's teardown), and untraced stops took up to 1.34 s; so a
     single stop is allowed 2 s (an ignored signal or a hang still fails) and the median must stay under 0.5 s.
     """
     for s in stops:
