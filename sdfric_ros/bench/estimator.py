@@ -5,10 +5,10 @@ noise or an encoder (rounding, random zero, optionally 0.3 counts of flicker), t
 Against the exact run (its reversal events fitted by the same map): the share of right / undecided /
 wrong classes, the largest error of n, the bias and spread of r and of fC, t_rest's largest error, and how
 often the 95 % intervals of r and fC cover the truth; the totals over issue 10's range (sigma <= 1e-3 rad,
-N >= 2^10 counts/rev, N >= 2^12 with flicker), where one cell's seeds are too few to judge a coverage.  Then the identification of m, b, fC from torque
-and velocity (position noise 1e-5 rad, velocity noise 1e-2 rad/s): this package's (m from chunked interval
-equations, b and fC from the envelope) beside the velocity-only interval map
-``v[j+1] = a v[j] + g u[j] - g fC sgn v[j]`` (least squares, the obvious alternative).
+N >= 2^10 counts/rev, N >= 2^12 with flicker), where one cell's seeds are too few to judge a coverage.  Then
+the identification of m, b, fC from torque and velocity (position noise 1e-5 rad, velocity noise 1e-2
+rad/s): this package's (m from chunked interval equations, b and fC from the envelope) beside the
+velocity-only interval map ``v[j+1] = a v[j] + g u[j] - g fC sgn v[j]`` (least squares, the obvious alternative).
 """
 
 from __future__ import annotations

@@ -422,7 +422,8 @@ class EnvelopeEstimator:
     def _estimate(self, run: _Run) -> EnvelopeEstimate:
         extrema = list(run.extrema)
         kinds = list(run.kinds)
-        if run.at_rest and extrema and run.final is not None:
+        final = run.at_rest and bool(extrema) and run.final is not None  # the rest position ends the last half-cycle
+        if final:
             extrema.append(run.final)
             kinds.append(-kinds[-1])
         sigma = self.noise_std()
@@ -439,7 +440,7 @@ class EnvelopeEstimator:
                                 f"{estimated:.6g} rad: amplitudes measured about the data's centre")
                 setpoint = estimated
         amplitudes, times = _amplitudes(extrema, kinds, setpoint)
-        final, spread = run.at_rest and run.final is not None, run.final_spread
+        spread = run.final_spread
         if final and len(amplitudes) >= 2 and amplitudes[-2] <= 0.0:
             # the last reversal did not cross the setpoint: the disk stuck there for good (no torque the stick
             # band allows restarts it), so the rest position ends no further half-cycle -- a creep of the noise

@@ -69,7 +69,7 @@ class MapFit:
 
     @property
     def t_quantile(self) -> float:
-        return _t_quantile(self.dof) if self.dof > 0 else math.inf
+        return t_quantile(self.dof) if self.dof > 0 else math.inf
 
     def _interval(self, value: float, grad: np.ndarray) -> tuple[float, float] | None:
         if self.dof <= 0 or not np.all(np.isfinite(self.cov)):
@@ -119,8 +119,9 @@ class MapFit:
 
 
 @functools.lru_cache(maxsize=256)
-def _t_quantile(dof: int) -> float:
-    """Student's t quantile of the intervals' level (scipy's ppf costs ~0.2 ms; every status asks for it)."""
+def t_quantile(dof: int) -> float:
+    """Student's t quantile of the 95 % intervals (of the map fit and the identification) for ``dof`` degrees of
+    freedom; cached: scipy's ppf costs ~0.2 ms and every monitor status asks for several."""
     return float(stats.t.ppf(0.5 + _LEVEL / 2, dof))
 
 

@@ -43,8 +43,8 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import stats
 
+from sdfric_ros.core.halfcycle_fit import t_quantile
 from sdfric_ros.core.noise import NoiseEstimator
 
 __all__ = ["Identification", "Identifier", "identify", "MIN_INTERVALS"]
@@ -53,7 +53,6 @@ __all__ = ["Identification", "Identifier", "identify", "MIN_INTERVALS"]
 MIN_INTERVALS = 20
 #: Intervals between samples summed into one equation (the velocity noise enters at a chunk's ends only).
 CHUNK = 16
-_LEVEL = 0.95
 
 
 @dataclass(frozen=True)
@@ -226,7 +225,7 @@ class Identifier:
         name = min(solved, key=lambda k: solved[k][1][2])
         n, (theta, inv, s2) = solved[name]
         dof = n - 3
-        half = float(stats.t.ppf(0.5 + _LEVEL / 2, dof)) * np.sqrt(np.maximum(np.diag(s2 * inv), 0.0))
+        half = t_quantile(dof) * np.sqrt(np.maximum(np.diag(s2 * inv), 0.0))
         m, b, fc = (float(value) for value in theta)
         notes = [f"torque between samples: {CONVENTIONS[name]}"]
         if m <= 0.0:
