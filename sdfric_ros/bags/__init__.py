@@ -1,12 +1,16 @@
 """rosbag2 MCAP bags without ROS: write, read, decode, analyse (numpy, PyYAML, zstandard only; never rclpy).
 
-``interfaces``  message types of the loop's topics, their .msg definitions and type hashes
-``metadata``    offered QoS profiles and metadata.yaml (TypedDicts)
-``records``     MCAP records: the chunked file writer, opcodes
-``cdr``         the one JointState codec and the DiagnosticArray codec
-``writer``      BagWriter: records on its own thread, flushed every flush_period
-``reader``      read_bag: any rosbag2 MCAP bag, split or truncated
-``analysis``    a bag's verdict: envelope, theory, agreement (no argparse, no plots)
+``interfaces``           message types of the loop's topics, their .msg definitions and type hashes
+``metadata``             offered QoS profiles and metadata.yaml (TypedDicts)
+``records``              MCAP records: the chunked file writer, opcodes
+``cdr``                  the one JointState codec (the other codecs re-exported from cdr_messages)
+``cdr_messages``         the Float64MultiArray (commands, sample stamp) and DiagnosticArray codecs
+``writer``               BagWriter: records on its own thread, flushed every flush_period
+``writer_files``         the writer thread's MCAP files: the open one, the closed ones, splitting
+``trajectory_bag``       write_trajectory_bag: a sampled trajectory as a bag (tests, demos)
+``reader``               read_bag: any rosbag2 MCAP bag, split or truncated
+``analysis``             a bag's verdict: envelope, theory, agreement (no argparse, no plots)
+``analysis_parameters``  the loop parameters of an analysis: the bag's /diagnostics or a config
 """
 
 from sdfric_ros.bags.cdr import (JointSeries, JointStateSample, decode_diagnostic_array, decode_joint_state,

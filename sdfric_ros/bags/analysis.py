@@ -6,7 +6,7 @@ CDR parser of :mod:`sdfric_ros.bags.cdr` and runs the monitor's estimator
 (:func:`sdfric_ros.core.envelope.estimate_envelope`) on the header stamps.
 With the loop parameters -- recorded in the bag's own /diagnostics
 (:data:`sdfric_ros.core.diagnostics.LOOP_PARAMETERS`, as the monitor publishes
-them) or given as a config -- it adds the theory
+them) or given as a config, :mod:`sdfric_ros.bags.analysis_parameters` -- it adds the theory
 (:func:`sdfric_ros.core.point_analysis.analytic` and
 :func:`~sdfric_ros.core.point_analysis.predicted_envelope`) and the agreement.
 A bag cut short is analysed up to its last complete chunk and marked truncated.
@@ -37,13 +37,13 @@ from typing import TypedDict
 
 import numpy as np
 
-from sdfric_ros.bags.cdr import JointSeries, decode_diagnostic_array, joint_names, joint_series
+from sdfric_ros.bags.analysis_parameters import config_parameters, diagnostics_parameters
+from sdfric_ros.bags.cdr import JointSeries, joint_names, joint_series
 from sdfric_ros.bags.interfaces import DIAGNOSTIC_ARRAY, JOINT_STATE
 from sdfric_ros.bags.reader import BagContents, read_bag
 from sdfric_ros.bags.writer import MESSAGES_LOST
-from sdfric_ros.core.config import load_config
 from sdfric_ros.core.contracts import DECIDED_ENVELOPES, TABLE1_VELOCITY_AMPLITUDE
-from sdfric_ros.core.diagnostics import LOOP_PARAMETERS, TEXT_PARAMETERS, from_text, parameter_key
+from sdfric_ros.core.diagnostics import LOOP_PARAMETERS
 from sdfric_ros.core.envelope import EnvelopeEstimate, EnvelopeEstimator
 from sdfric_ros.core.errors import BagError, UsageError
 from sdfric_ros.core.identification import Identification, Identifier, with_envelope
@@ -118,6 +118,19 @@ class AnalyzeResult(TypedDict):
 def sampling_statistics(t: np.ndarray) -> SamplingStatistics:
     """Sampling-period statistics of the stamps [s]: mean, min, max, jitter (standard deviation).
 
+    Parameters
+    ----------
+    t : numpy.ndarray
+        The header stamps [s], in message order.
+
+    Returns
+    -------
+    SamplingStatistics
+        ``n_samples``; the periods' ``dt_mean``, ``dt_min``, ``dt_max`` and ``dt_jitter`` [s] (None for
+        fewer than two stamps); ``non_increasing``: how many periods are <= 0.
+
+    Examples
+    --------
     >>> sampling_statistics(np.array([0.0, 1e-3, 3e-3]))["dt_max"]
     0.002
     """
@@ -130,65 +143,26 @@ def sampling_statistics(t: np.ndarray) -> SamplingStatistics:
     return out
 
 
-def diagnostics_parameters(bag: BagContents) -> dict[str, object]:
-    """Loop parameters from the recorded DiagnosticArray messages (the latest value of each key wins).
+def pick_topic(bag: BagContents, topic: str | None) -> str:
+    """The JointState topic to analyse: ``topic``, the bag's only one, or ``/joint_states``.
 
-    Tolerant: statuses of any name, keys matched on their last ``.``/``/`` component,
-    a value's leading number is used (units after it are fine), values without one are
-    ignored (``joint_name`` is kept as text).
-    """
-    found: dict[str, object] = {}
-    for topic, info in bag.topics.items():
-        if info.msgtype != DIAGNOSTIC_ARRAY:
-            continue
-        for _, d in bag.messages.get(topic, []):
-            try:
-                statuses = decode_diagnostic_array(d)
-            except ValueError:
-                continue
-            for st in statuses:
-                for key, value in st["values"].items():
-                    k = parameter_key(key)
-                    if k in TEXT_PARAMETERS and value:
-                        found[k] = value
-                    elif k in LOOP_PARAMETERS:
-                        number = from_text(value, tolerant=True)
-                        if number is not None:
-                            found[k] = number
-    return found
+    Parameters
+    ----------
+    bag : BagContents
+    topic : str, optional
+        The topic asked for; None: chosen from the bag's JointState topics.
 
-
-def config_parameters(path: str, point: str | None) -> dict[str, object]:
-    """The loop parameters of a config file (``paper.yaml`` with ``point``, or a ROS params file).
+    Returns
+    -------
+    str
+        The topic's name.
 
     Raises
     ------
-    InputError
-        The file is unusable, the point unknown, or several points and none chosen.
+    BagError
+        ``topic`` is not in the bag or not a JointState, the bag has no JointState topic, or several
+        and none of them ``/joint_states``.
     """
-    cfg = load_config(path)
-    out: dict[str, object] = {"inertia": cfg.disk.inertia, "viscous_damping": cfg.disk.viscous_damping,
-                              "coulomb_friction": cfg.disk.coulomb_friction, "setpoint": cfg.setpoint,
-                              "initial_position": cfg.initial.position,
-                              "static_friction": cfg.disk.static_friction if cfg.disk.has_stiction else -1.0,
-                              "kd": cfg.kd, "input_delay": cfg.input_delay, "position_quantum": cfg.position_quantum}
-    if isinstance(cfg.velocity_amplitude, float):
-        out["velocity_amplitude"] = cfg.velocity_amplitude
-    if point is not None:
-        chosen = cfg.point(point)
-    elif len(cfg.points) == 1:
-        chosen = next(iter(cfg.points.values()))
-    elif cfg.points:
-        raise UsageError(f"--config {path!r} has points {', '.join(cfg.points)}: choose one with --point")
-    else:
-        chosen = None
-    if chosen is not None:
-        out.update(kp=chosen.kp, sample_period=chosen.sample_period)
-    return out
-
-
-def pick_topic(bag: BagContents, topic: str | None) -> str:
-    """The JointState topic to analyse: ``topic``, the bag's only one, or ``/joint_states``."""
     js = [t for t, i in bag.topics.items() if i.msgtype == JOINT_STATE]
     if topic is not None:
         if topic not in bag.topics:
@@ -224,6 +198,30 @@ def theory_of(params: dict, estimate: EnvelopeEstimate, x_first: float, setpoint
     """The theory for recorded parameters and whether the measured envelope agrees (None: undecided).
 
     The predicted envelope is classified from the measured first amplitude (or ``|x0 - x_d|``).
+
+    Parameters
+    ----------
+    params : dict
+        The loop parameters (:func:`diagnostics_parameters`, :func:`config_parameters`); the theory
+        needs every one of :data:`THEORY_INPUTS` as a float.
+    estimate : EnvelopeEstimate
+        The measured run.
+    x_first : float
+        The first recorded position [rad]: ``x0`` where ``params`` has no ``initial_position``.
+    setpoint : float
+        x_d [rad].
+    measured_dt : float, optional
+        The mean measured sample period [s], stored as ``sample_period_measured``.
+
+    Returns
+    -------
+    theory : dict or None
+        The analytic keys (:func:`~sdfric_ros.core.point_analysis.analytic`) with the predicted
+        ``envelope``, ``r``, ``c``, ``q`` (all None where the predicted c is not finite) and ``delta``;
+        None without the inputs.
+    agrees : bool or None
+        Whether the predicted envelope is the measured one; None without a theory, without a finite
+        prediction or when the measured envelope is undecided.
     """
     if not all(isinstance(params.get(k), float) for k in THEORY_INPUTS):
         return None, None
@@ -287,13 +285,31 @@ class BagAnalysis:
         return float(kp) if isinstance(kp, float) else None
 
     def run_dict(self, k: int) -> dict:
-        """One run's keys (:func:`sdfric_ros.core.run_report.run_keys`), its theory and agreement."""
+        """One run's keys (:func:`sdfric_ros.core.run_report.run_keys`), its theory and agreement.
+
+        Parameters
+        ----------
+        k : int
+            The run's index in :attr:`runs`.
+
+        Returns
+        -------
+        dict
+            The run's keys, ``theory_envelope`` (None without a predicted envelope) and ``agrees``.
+        """
         out = run_keys(self.runs[k], self.kp, self.t0_ns)
         out["theory_envelope"] = (self.theories[k] or {}).get("envelope")
         out["agrees"] = self.agreements[k]
         return out
 
     def as_dict(self) -> AnalyzeResult:
+        """The analysis as JSON-ready values (``sdfric analyze --json``).
+
+        Returns
+        -------
+        AnalyzeResult
+            The first run's estimate at the top level (inf and NaN as None), ``runs`` for every run.
+        """
         e = self.estimate
         kp = self.kp
         first = run_keys(e, kp, self.t0_ns)
@@ -438,7 +454,17 @@ def _margins(params: dict, estimate: EnvelopeEstimate, ident: Identification | N
 
 
 def messages_lost(bag: BagContents) -> int:
-    """The messages the recorder dropped because its cache was full (``custom_data`` of metadata.yaml)."""
+    """The messages the recorder dropped because its cache was full (``custom_data`` of metadata.yaml).
+
+    Parameters
+    ----------
+    bag : BagContents
+
+    Returns
+    -------
+    int
+        The sum over topics of :data:`~sdfric_ros.bags.writer.MESSAGES_LOST`; 0 if absent or unreadable.
+    """
     import json
     text = ((bag.metadata or {}).get("custom_data") or {}).get(MESSAGES_LOST)
     try:

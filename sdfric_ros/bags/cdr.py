@@ -23,12 +23,17 @@ from __future__ import annotations
 import math
 import struct
 from dataclasses import dataclass, field
-from typing import Callable, NamedTuple, Sequence
+from typing import TYPE_CHECKING, Callable, NamedTuple, Sequence
 
 import numpy as np
 
-__all__ = ["JointStateSample", "JointSeries", "JointReading", "JointReader", "encode_joint_state", "joint_state_encoder", "decode_joint_state",
-           "joint_series", "joint_names", "float64_array_encoder", "decode_float64_array", "SAMPLE_STAMP_LABEL",
+if TYPE_CHECKING:  # the lazy re-exports of __getattr__ below, for linters and type checkers
+    from sdfric_ros.bags.cdr_messages import (SAMPLE_STAMP_LABEL, decode_command, decode_diagnostic_array,
+                                              decode_float64_array, encode_diagnostic_array, float64_array_encoder,
+                                              stamped_command_encoder)
+
+__all__ = ["JointStateSample", "JointSeries", "JointReading", "JointReader", "encode_joint_state", "joint_state_encoder",
+           "decode_joint_state", "joint_series", "joint_names", "float64_array_encoder", "decode_float64_array", "SAMPLE_STAMP_LABEL",
            "stamped_command_encoder", "decode_command", "encode_diagnostic_array",
            "decode_diagnostic_array", "stamp_parts"]
 
@@ -62,7 +67,13 @@ class JointSeries:
     stamps: np.ndarray | None = None  #: header stamps [ns] (int64), exact
 
     def relative_times(self) -> np.ndarray:
-        """Seconds since the first stamp, from the integer stamps (what the monitor computes live)."""
+        """Seconds since the first stamp, from the integer stamps (what the monitor computes live).
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(stamps - stamps[0]) * 1e-9`` [s]; from :attr:`t` where there are no integer stamps.
+        """
         if self.stamps is None or self.stamps.size == 0:
             return self.t - (self.t[0] if self.t.size else 0.0)
         return (self.stamps - self.stamps[0]) * 1e-9
@@ -71,6 +82,20 @@ class JointSeries:
 def stamp_parts(t: float) -> tuple[int, int]:
     """``(sec, nanosec)`` of a time in seconds, rounded to the nanosecond.
 
+    Parameters
+    ----------
+    t : float
+        The time [s] (negative too).
+
+    Returns
+    -------
+    sec : int
+        ``floor`` of the rounded time [s].
+    nanosec : int
+        The rest [ns], 0 <= nanosec < 1e9 (``builtin_interfaces/Time``).
+
+    Examples
+    --------
     >>> stamp_parts(1.9999999999), stamp_parts(-0.5)
     ((2, 0), (-1, 500000000))
     """
@@ -292,6 +317,21 @@ velocity=None, effort=0.25)
 
         A message of the same length, frame and names block as the last one has its values at the
         same offsets: a few ``unpack_from`` (the steady state of a driver publishing one joint set).
+
+        Parameters
+        ----------
+        d : bytes or memoryview
+            A serialized JointState (encapsulation header first), little or big endian.
+
+        Returns
+        -------
+        JointReading
+            The header stamp [ns] and the joint's values (None where absent).
+
+        Raises
+        ------
+        ValueError
+            The bytes are not a CDR JointState (too short, bad header, sizes beyond the message).
         """
         e = _endianness(d)
         u32 = _U32[e]
@@ -381,7 +421,20 @@ def joint_series(messages: Sequence[tuple[int, bytes]], joint: str) -> JointSeri
 
 
 def joint_names(messages: Sequence[tuple[int, bytes]], limit: int = 50) -> list[str]:
-    """The joint names seen in the first ``limit`` JointState messages (for error messages and defaults)."""
+    """The joint names seen in the first ``limit`` JointState messages (for error messages and defaults).
+
+    Parameters
+    ----------
+    messages : sequence of (int, bytes)
+        ``(log_time, data)`` pairs as :func:`sdfric_ros.bags.reader.read_bag` returns them.
+    limit : int
+        How many messages, from the first, are read.
+
+    Returns
+    -------
+    list of str
+        Each name once, in the order first seen; malformed messages are skipped.
+    """
     names: list[str] = []
     for _, d in messages[:limit]:
         try:

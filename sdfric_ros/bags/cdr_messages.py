@@ -19,6 +19,18 @@ def float64_array_encoder(n: int = 1) -> Callable[..., bytes]:
     The bytes are what rclpy serializes for ``Float64MultiArray(data=[...])`` (the alignment padding
     zeroed, where rclpy leaves whatever was in its buffer).
 
+    Parameters
+    ----------
+    n : int
+        The number of values of every message.
+
+    Returns
+    -------
+    callable
+        ``f(*values) -> bytes``, exactly ``n`` floats (little endian CDR).
+
+    Examples
+    --------
     >>> len(float64_array_encoder()(1.5)), decode_float64_array(float64_array_encoder()(1.5))
     (28, (1.5,))
     """
@@ -42,6 +54,14 @@ SAMPLE_STAMP_LABEL = "sample_stamp_ns="
 def stamped_command_encoder() -> Callable[[float, int], bytes]:
     """``f(u, stamp_ns) -> bytes``: Float64MultiArray ``data=[u]`` whose layout names the state sample's stamp.
 
+    Returns
+    -------
+    callable
+        ``u`` the command (effort), ``stamp_ns`` the header stamp [ns] of the state it is computed from,
+        written as the layout's one label ``sample_stamp_ns=<stamp_ns>`` (little endian CDR).
+
+    Examples
+    --------
     >>> decode_command(stamped_command_encoder()(0.25, 1_700_000_000_123_456_789))
     ((0.25,), 1700000000123456789)
     """
@@ -61,6 +81,22 @@ def stamped_command_encoder() -> Callable[[float, int], bytes]:
 def decode_float64_array(data: bytes | memoryview) -> tuple[float, ...]:
     """The ``data`` of a CDR std_msgs/Float64MultiArray (either endianness; the layout is skipped).
 
+    Parameters
+    ----------
+    data : bytes or memoryview
+        The serialized message, encapsulation header first.
+
+    Returns
+    -------
+    tuple of float
+
+    Raises
+    ------
+    ValueError
+        The payload is not a Float64MultiArray.
+
+    Examples
+    --------
     >>> decode_float64_array(float64_array_encoder(2)(1.0, -2.5))
     (1.0, -2.5)
     """
@@ -68,7 +104,25 @@ def decode_float64_array(data: bytes | memoryview) -> tuple[float, ...]:
 
 
 def decode_command(data: bytes | memoryview) -> tuple[tuple[float, ...], int | None]:
-    """``(data, sample stamp [ns] or None)`` of a CDR Float64MultiArray command (:data:`SAMPLE_STAMP_LABEL`)."""
+    """``(data, sample stamp [ns] or None)`` of a CDR Float64MultiArray command (:data:`SAMPLE_STAMP_LABEL`).
+
+    Parameters
+    ----------
+    data : bytes or memoryview
+        The serialized message (encapsulation header first), little or big endian.
+
+    Returns
+    -------
+    values : tuple of float
+        The message's ``data``.
+    stamp_ns : int or None
+        The state sample's stamp [ns] from a layout label ``sample_stamp_ns=<digits>``; None without one.
+
+    Raises
+    ------
+    ValueError
+        The payload is not a Float64MultiArray.
+    """
     e = _endianness(data)
     u32 = _U32[e]
     stamp = None
@@ -77,8 +131,9 @@ def decode_command(data: bytes | memoryview) -> tuple[tuple[float, ...], int | N
         o = 8
         for _ in range(dims):  # MultiArrayDimension: string label, u32 size, u32 stride
             label, o = _get_string(data, o, u32, "replace")
-            if label.startswith(SAMPLE_STAMP_LABEL) and label[len(SAMPLE_STAMP_LABEL):].isdigit():
-                stamp = int(label[len(SAMPLE_STAMP_LABEL):])
+            digits = label[len(SAMPLE_STAMP_LABEL):]
+            if label.startswith(SAMPLE_STAMP_LABEL) and digits.isascii() and digits.isdigit():
+                stamp = int(digits)
             o = _pad(o, 4) + 8
         o = _pad(o, 4) + 4  # data_offset
         values, _ = _float64s(data, o, e)

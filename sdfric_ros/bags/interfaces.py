@@ -49,6 +49,15 @@ _FIELD_TYPE = re.compile(r"(?:^|\n)\s*([a-zA-Z0-9_/]+)(?:\[[^\]]*\])?\s+")
 def split_type(msgtype: str) -> tuple[str, str]:
     """``(package, Type)`` of ``pkg/msg/Type`` or ``pkg/Type``.
 
+    Parameters
+    ----------
+    msgtype : str
+        A message type name.
+
+    Returns
+    -------
+    package, name : str
+
     Raises
     ------
     BagError
@@ -131,7 +140,23 @@ def message_definition(msgtype: str) -> str:
 
 
 def type_description_hash(msgtype: str) -> str:
-    """The RIHS01 hash of the installed interface (``share/<pkg>/msg/<Type>.json``), or '' if absent."""
+    """The RIHS01 hash of the installed interface (``share/<pkg>/msg/<Type>.json``), or '' if absent.
+
+    Parameters
+    ----------
+    msgtype : str
+        ``pkg/msg/Type`` or ``pkg/Type``.
+
+    Returns
+    -------
+    str
+        ``RIHS01_<hex>``; '' where the ``.json`` is missing, unreadable or lists no hash of the type.
+
+    Raises
+    ------
+    BagError
+        ``msgtype`` is not a message type name (:func:`split_type`).
+    """
     pkg, name = split_type(msgtype)
     try:
         data = json.loads(_interface_file(msgtype, ".json").read_text(encoding="utf-8"))

@@ -44,6 +44,13 @@ class QosProfile:
     avoid_ros_namespace_conventions: bool = False
 
     def as_dict(self) -> dict:
+        """The profile as one entry of ``offered_qos_profiles``.
+
+        Returns
+        -------
+        dict
+            rosbag2's keys; each duration as ``{"sec": int, "nsec": int}``.
+        """
         def dur(d: tuple[int, int]) -> dict:
             return {"sec": int(d[0]), "nsec": int(d[1])}
         return {"history": self.history, "depth": int(self.depth), "reliability": self.reliability,
@@ -57,7 +64,17 @@ RELIABLE = QosProfile()
 
 
 def qos_yaml(profiles: Sequence[QosProfile]) -> str:
-    """The ``offered_qos_profiles`` YAML text of an MCAP channel."""
+    """The ``offered_qos_profiles`` YAML text of an MCAP channel.
+
+    Parameters
+    ----------
+    profiles : sequence of QosProfile
+
+    Returns
+    -------
+    str
+        A YAML block list of :meth:`QosProfile.as_dict`, without the trailing newline.
+    """
     return yaml.safe_dump([p.as_dict() for p in profiles], default_flow_style=False, sort_keys=False).strip()
 
 
@@ -160,7 +177,20 @@ def bag_info(topics: Sequence[TopicRecord], files: Sequence[FileRecord]) -> BagI
 
 
 def write_metadata(bag_dir: Path, info: BagInfo) -> None:
-    """Write ``metadata.yaml`` into ``bag_dir`` atomically (a reader never sees half a file)."""
+    """Write ``metadata.yaml`` into ``bag_dir`` atomically (a reader never sees half a file).
+
+    Parameters
+    ----------
+    bag_dir : Path
+        The bag directory; ``metadata.yaml.tmp`` is written there, then renamed.
+    info : BagInfo
+        Written under ``rosbag2_bagfile_information``.
+
+    Raises
+    ------
+    OSError
+        The file cannot be written.
+    """
     tmp = bag_dir / (METADATA_FILE + ".tmp")
     tmp.write_text(yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False), encoding="utf-8")
     os.replace(tmp, bag_dir / METADATA_FILE)
@@ -168,6 +198,16 @@ def write_metadata(bag_dir: Path, info: BagInfo) -> None:
 
 def read_metadata(bag_dir: Path) -> BagInfo | None:
     """The ``rosbag2_bagfile_information`` of a bag directory; None if absent or unreadable.
+
+    Parameters
+    ----------
+    bag_dir : Path
+        The bag directory.
+
+    Returns
+    -------
+    BagInfo or None
+        As stored (not validated beyond storage and compression).
 
     Raises
     ------

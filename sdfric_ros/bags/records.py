@@ -60,7 +60,26 @@ def _string_map(d: dict[str, str]) -> bytes:
 
 
 def read_string(buf: bytes | memoryview, o: int) -> tuple[str, int]:
-    """The MCAP string (u32 length + UTF-8) at offset ``o`` of ``buf`` and the offset after it; struct.error if cut."""
+    """The MCAP string (u32 length + UTF-8) at offset ``o`` of ``buf`` and the offset after it; struct.error if cut.
+
+    Parameters
+    ----------
+    buf : bytes or memoryview
+        A record's body.
+    o : int
+        The offset of the string's length prefix.
+
+    Returns
+    -------
+    text : str
+    end : int
+        The offset after the string.
+
+    Raises
+    ------
+    struct.error
+        The string runs beyond ``buf``.
+    """
     n = struct.unpack_from("<I", buf, o)[0]
     if o + 4 + n > len(buf):
         raise struct.error("string beyond record")
@@ -132,7 +151,7 @@ class McapFile:
     compression : {"zstd", "none"}
         Chunk compression.
     chunk_size : int
-        A chunk is written once its uncompressed records exceed this many bytes.
+        A chunk is written once its uncompressed records reach this many bytes.
     library : str
         The header's library field.
     """
@@ -164,11 +183,32 @@ class McapFile:
         return len(self.chunk.buf)
 
     def add_schema(self, sid: int, name: str, text: str) -> None:
+        """Write a Schema record (encoding ``ros2msg``) into the open chunk; it goes into the summary too.
+
+        Parameters
+        ----------
+        sid : int
+            The schema id (> 0).
+        name, text : str
+            The message type (``pkg/msg/Type``) and its full definition.
+        """
         rec = _record(OP_SCHEMA, struct.pack("<H", sid) + _s(name) + _s("ros2msg") + _s(text.encode()))
         self.schemas.append(rec)
         self.chunk.buf += rec
 
     def add_channel(self, cid: int, sid: int, topic: str, qos_yaml: str, type_hash: str) -> None:
+        """Write a Channel record (encoding ``cdr``) into the open chunk; it goes into the summary too.
+
+        Parameters
+        ----------
+        cid, sid : int
+            The channel id and its schema's id.
+        topic : str
+        qos_yaml : str
+            The ``offered_qos_profiles`` metadata (:func:`sdfric_ros.bags.metadata.qos_yaml`).
+        type_hash : str
+            The ``topic_type_hash`` metadata; '' leaves it out.
+        """
         meta = {"offered_qos_profiles": qos_yaml}
         if type_hash:
             meta["topic_type_hash"] = type_hash  # as rosbag2_storage_mcap writes it (Iron and later)
@@ -178,6 +218,17 @@ class McapFile:
         self.counts.setdefault(cid, 0)
 
     def add_message(self, cid: int, log_time: int, publish_time: int, data: bytes) -> None:
+        """Append a Message record (sequence 0) to the open chunk, written once it reaches ``chunk_size``.
+
+        Parameters
+        ----------
+        cid : int
+            The channel id.
+        log_time, publish_time : int
+            [ns].
+        data : bytes
+            The serialized message.
+        """
         c = self.chunk
         if c.n == 0:
             c.start = c.end = log_time
@@ -197,7 +248,13 @@ class McapFile:
             self.finish_chunk()
 
     def finish_chunk(self) -> dict[int, int]:
-        """Write the open chunk and its message indexes; returns the per-channel counts it held."""
+        """Write the open chunk and its message indexes; returns the per-channel counts it held.
+
+        Returns
+        -------
+        dict of int to int
+            Channel id -> messages in the chunk written; empty (and nothing written) if it held none.
+        """
         c = self.chunk
         if c.n == 0:
             return {}
@@ -232,7 +289,13 @@ class McapFile:
         return held
 
     def close(self, metadata_yaml: str) -> None:
-        """Finish the open chunk, write the ``rosbag2`` metadata record, DataEnd and the summary; flush."""
+        """Finish the open chunk, write the ``rosbag2`` metadata record, DataEnd and the summary; flush.
+
+        Parameters
+        ----------
+        metadata_yaml : str
+            The ``serialized_metadata`` of the ``rosbag2`` metadata record (``metadata.yaml`` text).
+        """
         self.finish_chunk()
         meta_start = self.pos
         self._w(_record(OP_METADATA, _s("rosbag2") + _string_map({"serialized_metadata": metadata_yaml})))

@@ -10,7 +10,7 @@ definition (:mod:`sdfric_ros.bags.interfaces`), ``cdr`` channels with
 chunks with message indexes, statistics and the ``rosbag2`` metadata record.
 
 Durability: the writer thread finishes the open chunk at least every
-``flush_period`` seconds (and whenever it exceeds ``chunk_size``) and flushes
+``flush_period`` seconds (and whenever it reaches ``chunk_size``) and flushes
 it to the OS with a ``metadata.yaml`` describing exactly the flushed part.  A
 SIGKILL therefore loses at most the last ``flush_period`` of messages; the MCAP
 reads up to its last complete chunk.  :meth:`BagWriter.close` writes the
@@ -44,17 +44,16 @@ import os
 import queue
 import threading
 import time
-from dataclasses import dataclass
 from enum import Enum
 from pathlib import Path
-from typing import BinaryIO, Callable, NamedTuple, Sequence
+from typing import Callable, NamedTuple, Sequence
 
 import yaml
 
 from sdfric_ros.bags.interfaces import message_definition, type_description_hash
-from sdfric_ros.bags.metadata import (RELIABLE, BagInfo, FileRecord, QosProfile, TopicRecord, bag_info, qos_yaml,
-                                      write_metadata)
-from sdfric_ros.bags.records import COMPRESSIONS, McapFile
+from sdfric_ros.bags.metadata import RELIABLE, BagInfo, FileRecord, QosProfile, TopicRecord, bag_info, write_metadata
+from sdfric_ros.bags.records import COMPRESSIONS
+from sdfric_ros.bags.writer_files import Opener, _Channel, _exclusive_open, _Files
 from sdfric_ros.core.errors import BagError, BagWriteError
 
 __all__ = ["BagWriter", "new_bag_dir", "MIN_SPLIT_SIZE", "DEFAULT_CACHE_SIZE",
@@ -90,17 +89,6 @@ def new_bag_dir(parent: Path, name: str | None) -> Path:
     raise BagError(f"bag_dir {str(parent)!r}: no free bag name {base}_N")
 
 
-@dataclass
-class _Channel:
-    id: int
-    topic: str
-    msgtype: str
-    schema_id: int
-    qos: tuple[QosProfile, ...]
-    type_hash: str
-    count: int = 0  # messages in flushed chunks
-
-
 # --- what the caller's thread hands to the writer thread ------------------------------------------
 
 class _NewTopic(NamedTuple):
@@ -127,97 +115,6 @@ _Item = _NewTopic | _Message | _Control
 MIN_SPLIT_SIZE = 86016
 #: rosbag2's default cache [bytes] (``--max-cache-size``).
 DEFAULT_CACHE_SIZE = 100 * 1024 * 1024
-
-
-#: How a bag file is opened: a new binary file at ``path`` (never an existing one).
-Opener = Callable[[Path], BinaryIO]
-
-
-def _exclusive_open(path: Path) -> BinaryIO:
-    return open(path, "xb")
-
-
-class _Files:
-    """The MCAP files of one bag (on the writer thread): the open one, the closed ones, splitting.
-
-    Every file is a complete MCAP (header, schemas, channels, chunks, summary); a split closes the
-    open file and starts ``<bag>_<k+1>.mcap`` with the schemas and channels written again, as
-    rosbag2 does.
-    """
-
-    def __init__(self, bag: Path, compression: str, chunk_size: int, max_size: int, max_duration_ns: int,
-                 first: BinaryIO, metadata_yaml: Callable[[], str], opener: "Opener") -> None:
-        self.bag, self.compression, self.chunk_size, self.opener = bag, compression, chunk_size, opener
-        self.max_size, self.max_duration_ns = max_size, max_duration_ns
-        self.metadata_yaml = metadata_yaml  # the YAML of each file's rosbag2 metadata record, at its close
-        self.closed: list[FileRecord] = []
-        self.closed_counts: dict[int, int] = {}  # channel id -> messages in the closed files
-        self.channels: dict[int, _Channel] = {}  # what every new file needs again
-        self.definitions: dict[int, str] = {}  # schema id -> text
-        self._open(first, 0)
-
-    def _open(self, fh: BinaryIO, k: int) -> None:
-        self.fh, self.name = fh, f"{self.bag.name}_{k}.mcap"
-        self.file = McapFile(fh, self.compression, self.chunk_size, _library())
-        self.first_time: int | None = None  # of the open file
-        written: set[int] = set()
-        for ch in self.channels.values():
-            if ch.schema_id not in written:
-                self.file.add_schema(ch.schema_id, ch.msgtype, self.definitions[ch.schema_id])
-                written.add(ch.schema_id)
-            self.file.add_channel(ch.id, ch.schema_id, ch.topic, qos_yaml(ch.qos), ch.type_hash)
-
-    def add_topic(self, ch: _Channel, definition: str | None) -> None:
-        if definition is not None:
-            self.definitions[ch.schema_id] = definition
-            self.file.add_schema(ch.schema_id, ch.msgtype, definition)
-        self.channels[ch.id] = ch
-        self.file.add_channel(ch.id, ch.schema_id, ch.topic, qos_yaml(ch.qos), ch.type_hash)
-
-    def add_message(self, m: "_Message") -> bool:
-        """Write one message (after a split if rosbag2's rule says so); True if the bag was split."""
-        split = self.first_time is not None and self._should_split(m.log_time)
-        if split:
-            self.split()
-        if self.first_time is None:
-            self.first_time = m.log_time
-        self.file.add_message(m.channel_id, m.log_time, m.publish_time, m.data)
-        return split
-
-    def _should_split(self, log_time: int) -> bool:
-        """rosbag2's rule, whichever comes first: the file reached max_bag_size, or spans max_bag_duration."""
-        if self.max_size and self.file.pos + self.file.pending_bytes >= self.max_size:
-            return True
-        return bool(self.max_duration_ns) and log_time - self.first_time > self.max_duration_ns
-
-    def split(self) -> None:
-        self.close()
-        self._open(self.opener(self.bag / f"{self.bag.name}_{len(self.closed)}.mcap"), len(self.closed))
-
-    def close(self) -> None:
-        """Close the open file with its summary; it joins :attr:`closed`."""
-        self.file.finish_chunk()
-        self.closed.append(self.current())
-        for cid, k in self.file.counts.items():
-            self.closed_counts[cid] = self.closed_counts.get(cid, 0) + k
-        self.file.close(self.metadata_yaml())
-        self.fh.close()
-
-    def current(self) -> FileRecord:
-        f = self.file
-        return FileRecord(self.name, f.t_start or 0, f.t_end, f.n_messages)
-
-    def records(self, closed: bool) -> list[FileRecord]:
-        """Every file: the closed ones, and the open one unless the bag is closed."""
-        return list(self.closed) if closed else [*self.closed, self.current()]
-
-    def counts(self, closed: bool) -> dict[int, int]:
-        """Messages per channel on disk in every file of the bag."""
-        total = dict(self.closed_counts)
-        if not closed:
-            for cid, k in self.file.counts.items():
-                total[cid] = total.get(cid, 0) + k
-        return total
 
 
 class BagWriter:
@@ -309,26 +206,65 @@ class BagWriter:
     # -- public API -----------------------------------------------------------------------------------
     def add_topic(self, topic: str, msgtype: str, qos: Sequence[QosProfile] = (RELIABLE,), *,
                   definition: str | None = None) -> None:
-        """Register a topic (once); its type's definition comes from the installed .msg files."""
+        """Register a topic (once); its type's definition comes from the installed .msg files.
+
+        Adding a topic again with the same type does nothing (the first ``qos`` stays).
+
+        Parameters
+        ----------
+        topic : str
+        msgtype : str
+            ``pkg/msg/Type``.
+        qos : sequence of QosProfile
+            The offered QoS profiles (the channel's metadata and metadata.yaml).
+        definition : str, optional
+            The ``ros2msg`` schema text instead of :func:`~sdfric_ros.bags.interfaces.message_definition`'s.
+
+        Raises
+        ------
+        BagError
+            ``topic`` is already recorded as another type, or the type is not installed (no ``definition``).
+        """
         with self._lock:
             if topic in self._channels:
                 if self._channels[topic].msgtype != msgtype:
                     raise BagError(f"topic {topic!r} is already recorded as {self._channels[topic].msgtype}")
                 return
-            text = definition if definition is not None else message_definition(msgtype)
             sid = self._schemas.get(msgtype)
-            new_schema = sid is None
-            if new_schema:
+            text = None
+            if sid is None:  # a new type: its schema once (a type already written needs no .msg lookup)
+                text = definition if definition is not None else message_definition(msgtype)
                 sid = self._schemas[msgtype] = len(self._schemas) + 1
             ch = _Channel(len(self._channels) + 1, topic, msgtype, sid, tuple(qos), type_description_hash(msgtype))
             self._channels[topic] = ch
-            self._queue.put(_NewTopic(ch, text if new_schema else None))
+            self._queue.put(_NewTopic(ch, text))
 
     def write(self, topic: str, data: bytes, log_time: int, publish_time: int | None = None) -> bool:
         """Enqueue one serialized message (times in ns).
 
         Returns False -- the message is not recorded -- if the writer has failed or closed (counted in
         :attr:`dropped`) or the cache is full (counted per topic in :attr:`messages_lost`).
+
+        Parameters
+        ----------
+        topic : str
+            A topic added with :meth:`add_topic`.
+        data : bytes
+            The serialized (CDR) message.
+        log_time : int
+            The receive time [ns] (MCAP ``log_time``; the duration split uses it).
+        publish_time : int, optional
+            [ns]; default ``log_time``.
+
+        Returns
+        -------
+        bool
+            True if queued for the writer thread.
+
+        Raises
+        ------
+        BagError
+            ``topic`` was not added (checked only while the writer is open and has not failed).
         """
         if self.error is not None or self._closed:
             self.dropped += 1
@@ -337,12 +273,15 @@ class BagWriter:
         if ch is None:
             raise BagError(f"topic {topic!r} was not added to the bag (add_topic first)")
         size = len(data)
-        with self._lock:
+        with self._lock:  # checked and queued under the lock: a close() in between cannot lose the message
+            if self._closed:
+                self.dropped += 1
+                return False
             if self._cached + size > self.max_cache_size:
                 self.messages_lost[topic] = self.messages_lost.get(topic, 0) + 1
                 return False
             self._cached += size
-        self._queue.put(_Message(ch.id, log_time, log_time if publish_time is None else publish_time, data))
+            self._queue.put(_Message(ch.id, log_time, log_time if publish_time is None else publish_time, data))
         return True
 
     def flush(self) -> None:
@@ -350,9 +289,18 @@ class BagWriter:
         self._queue.put(_Control.FLUSH)
 
     def close(self, timeout: float | None = None) -> None:
-        """Write everything queued, the MCAP summary and the final metadata.yaml; idempotent."""
-        if not self._closed:
+        """Write everything queued, the MCAP summary and the final metadata.yaml; idempotent.
+
+        Parameters
+        ----------
+        timeout : float, optional
+            Wait at most this long [s] for the writer thread (None: until it has finished); after a
+            timeout the bag is still being finished.
+        """
+        with self._lock:  # every write that saw the writer open has queued its message before STOP
+            first = not self._closed
             self._closed = True
+        if first:
             self._queue.put(_Control.STOP)
         self._thread.join(timeout)
 
@@ -487,11 +435,3 @@ def _check_settings(compression: str, chunk_size: int, flush_period: float, max_
                        "positive number of seconds")
     if not (isinstance(max_cache_size, int) and max_cache_size >= 1):
         raise BagError(f"max_cache_size = {max_cache_size!r} must be a positive integer [bytes]")
-
-
-def _library() -> str:
-    try:
-        from importlib.metadata import version
-        return f"sdfric_ros {version('sdfric_ros')}"
-    except Exception:  # noqa: BLE001 -- not installed as a distribution
-        return "sdfric_ros"
