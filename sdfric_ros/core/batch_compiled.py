@@ -171,6 +171,36 @@ def run_cells(start, stop, m, b, fc, tau, kp, x0, v0, xd, umax, fs, kd, whole, o
     The state lives in 2-D arrays indexed directly (a row view would cost two atomic reference counts per
     step).  ``amps`` (cells x K, NaN-filled; K = 0 for none) receives each cell's first K half-cycle
     amplitudes ``|x - x_d|`` at zero velocity, the initial one first when ``v0 = 0``.
+
+    Long on purpose: one loop body, written as the scalar simulator's sample step
+    (:func:`~sdfric_ros.core.simulator.simulate`) so that the two read side by side and agree bit for bit
+    (tested), then the lane bookkeeping (a finished cell's lane takes the next cell).  Split, the lane's
+    dozen state values would cross every call as arguments or array reads.
+
+    Parameters
+    ----------
+    start, stop : int
+        The cells to run (flat indices, ``stop`` excluded).
+    m, b, fc, tau, kp, x0, v0, xd, umax, fs, kd : numpy.ndarray
+        Per-cell parameter columns (SI units), as in :func:`~sdfric_ros.core.batch.simulate_batch`.
+    whole, offset : numpy.ndarray
+        The input delay split into whole samples (int64) and the remaining offset [s].
+    q : numpy.ndarray
+        The encoder quantum per cell [rad] (0: the exact angle).
+    n_total : numpy.ndarray
+        Sampling instants per cell.
+    growth_factor : float
+        Growing once an amplitude exceeds the first one by this factor.
+    stop_growing : bool
+        Stop a cell once it is known to grow.
+    outcome, t_rest, x_final, v_final, n_done, n_rev, max_amp : numpy.ndarray
+        The result columns (written for cells ``start..stop-1``).
+    xs, vs : numpy.ndarray
+        The sampled trajectories (cells x samples) when ``record``, else empty.
+    record : bool
+        Write ``xs`` and ``vs``.
+    amps : numpy.ndarray
+        The first half-cycle amplitudes (cells x K).
     """
     cells = stop - start
     if cells <= 0:
@@ -296,10 +326,28 @@ def run_cells(start, stop, m, b, fc, tau, kp, x0, v0, xd, umax, fs, kd, whole, o
 def run_compiled(columns: dict[str, np.ndarray], n_total: np.ndarray, out: object, growth_factor: float,
                   stop_growing: bool, record: bool, progress: Callable[[float], None] | None,
                   amps: np.ndarray, threads: int) -> None:
-    """Every cell of :func:`~sdfric_ros.core.batch.simulate_batch` (its columns, its result arrays ``out``)
-    through :func:`run_cells`, in about 100 slices of equal work on ``threads`` threads (the
-    kernel releases the GIL; slices write disjoint cells, so the result does not depend on the threads).
-    Progress is reported as the slices finish, in order; an exception from it cancels the slices not begun."""
+    """Every cell of :func:`~sdfric_ros.core.batch.simulate_batch` through :func:`run_cells`.
+
+    In about 100 slices of equal work on ``threads`` threads (the kernel releases the GIL; slices write
+    disjoint cells, so the result does not depend on the threads).  Progress is reported as the slices
+    finish, in order; an exception from it cancels the slices not begun.
+
+    Parameters
+    ----------
+    columns : dict of str to numpy.ndarray
+        The validated, flattened parameter columns of ``simulate_batch``.
+    n_total : numpy.ndarray
+        Sampling instants per cell.
+    out : object
+        The result arrays (``outcome, t_rest, x_final, v_final, n_done, n_rev, max_amp``; ``xs, vs`` when
+        recording), written in place.
+    growth_factor, stop_growing, record, progress
+        As in :func:`~sdfric_ros.core.batch.simulate_batch`.
+    amps : numpy.ndarray
+        The first half-cycle amplitudes (cells x K), written in place.
+    threads : int
+        Worker threads (1: this thread).
+    """
     whole, offset = delay_split_arrays(columns["delay"], columns["tau"])
     work = np.cumsum(n_total, dtype=float)
     total = float(work[-1]) if work.size else 0.0

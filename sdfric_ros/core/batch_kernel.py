@@ -20,7 +20,18 @@ def _sign(a: np.ndarray) -> np.ndarray:
 
 def coefficients(dt: np.ndarray, m: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(phi1(z), phi2(z), e^{-z})`` with ``z = b dt / m``: what :func:`slip` needs for an interval ``dt``
-    (constant per cell for a whole sampling interval, so the simulator computes them once)."""
+    (constant per cell for a whole sampling interval, so the simulator computes them once).
+
+    Parameters
+    ----------
+    dt, m, b : ndarray
+        Interval [s], inertia [kg m^2] and viscous damping [N m s] per cell (broadcast together).
+
+    Returns
+    -------
+    (ndarray, ndarray, ndarray)
+        phi1(z), phi2(z) and e^{-z}, of the broadcast shape.
+    """
     z = b * dt / m
     return phi1_array(z), phi2_array(z), np.exp(-z)
 

@@ -36,6 +36,11 @@ STATIC_FRICTION_UNSET = -1.0
 SELF_CONSISTENT = "self_consistent"
 
 
+#: The keys :meth:`Config.with_overrides` takes.
+OVERRIDE_KEYS = frozenset({"inertia", "viscous_damping", "coulomb_friction", "static_friction", "initial_position",
+                           "initial_velocity", "setpoint", "duration", "kd", "input_delay", "position_quantum"})
+
+
 @dataclass(frozen=True)
 class Point:
     """A named control point: sampling period [s] and gain [N m/rad]."""
@@ -47,6 +52,8 @@ class Point:
 
 @dataclass(frozen=True)
 class Config:
+    """A validated configuration: the disk, the initial state, the named points and the loop's settings."""
+
     disk: DiskParameters
     initial: InitialState
     points: dict[str, Point] = field(default_factory=dict)
@@ -60,17 +67,68 @@ class Config:
     position_quantum: float = 0.0
 
     def control(self, point: Point) -> ControlParameters:
+        """The controller of ``point``: its tau and kp with this configuration's setpoint, clamp and extensions.
+
+        Parameters
+        ----------
+        point : Point
+            Sampling period [s] and gain [N m/rad] (need not be one of :attr:`points`).
+
+        Returns
+        -------
+        ControlParameters
+        """
         return ControlParameters(point.sample_period, point.kp, self.setpoint, self.max_effort, self.kd,
                                  self.input_delay, self.position_quantum)
 
     def point(self, name: str) -> Point:
+        """The named control point.
+
+        Parameters
+        ----------
+        name : str
+            A key of :attr:`points`.
+
+        Returns
+        -------
+        Point
+
+        Raises
+        ------
+        ConfigError
+            ``name`` is not defined (the message lists the names that are).
+        """
         if name not in self.points:
             allowed = ", ".join(self.points) or "none defined"
             raise ConfigError(f"point = {name!r} is not in {self.source}: allowed {allowed}")
         return self.points[name]
 
     def with_overrides(self, **values: float | None) -> "Config":
-        """A copy with command-line overrides (None keeps the file's value)."""
+        """A copy with command-line overrides (None keeps the file's value).
+
+        Parameters
+        ----------
+        **values : float or None
+            By key: ``inertia``, ``viscous_damping``, ``coulomb_friction``, ``static_friction``,
+            ``initial_position``, ``initial_velocity``, ``setpoint``, ``duration``, ``kd``, ``input_delay``,
+            ``position_quantum`` (SI units).  A new fC without a new fS keeps fS = fC where the file had
+            no stiction.
+
+        Returns
+        -------
+        Config
+
+        Raises
+        ------
+        ParameterError
+            A value out of its range.
+        TypeError
+            A key that is none of these (a misspelt override is a bug, not a value to drop).
+        """
+        unknown = sorted(set(values) - OVERRIDE_KEYS)
+        if unknown:
+            raise TypeError(f"with_overrides: unknown key(s) {', '.join(unknown)}; "
+                            f"known: {', '.join(sorted(OVERRIDE_KEYS))}")
         disk = self.disk
         d = {k: v for k, v in values.items() if v is not None}
         fc = d.get("coulomb_friction", disk.coulomb_friction)
@@ -86,7 +144,19 @@ class Config:
 
 
 def package_config_dir() -> Path:
-    """The ``config/`` folder: the colcon/pip install's ``share/sdfric_ros/config`` or the source tree's."""
+    """The ``config/`` folder: the colcon/pip install's ``share/sdfric_ros/config`` or the source tree's.
+
+    Returns
+    -------
+    Path
+        The first folder holding ``paper.yaml``: the source tree's, then ``share/sdfric_ros/config`` under
+        ``$VIRTUAL_ENV``, ``sys.prefix``, each ``$AMENT_PREFIX_PATH`` entry and the install prefix.
+
+    Raises
+    ------
+    ConfigError
+        No ``paper.yaml`` in any of them.
+    """
     package = Path(__file__).resolve().parents[1]  # .../sdfric_ros
     candidates = [package.parent / "config"]
     for prefix in [os.environ.get("VIRTUAL_ENV"), sys.prefix,
@@ -103,6 +173,17 @@ def package_config_dir() -> Path:
 
 
 def default_config_path() -> Path:
+    """The package's ``config/paper.yaml`` (the paper's disk and points).
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    ConfigError
+        As in :func:`package_config_dir`.
+    """
     return package_config_dir() / "paper.yaml"
 
 

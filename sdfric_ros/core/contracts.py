@@ -46,6 +46,22 @@ class Outcome(StrEnum):
 
     @classmethod
     def from_code(cls, code: int) -> "Outcome":
+        """The member of a stored :attr:`code` (the inverse of :attr:`code`).
+
+        Parameters
+        ----------
+        code : int
+            0 to 3 (any integer type, e.g. a numpy int8).
+
+        Returns
+        -------
+        Outcome
+
+        Raises
+        ------
+        KeyError
+            Not a code of a member.
+        """
         return _BY_CODE[int(code)]
 
 

@@ -19,7 +19,20 @@ __all__ = ["describing_function_damping", "effective_disk", "self_consistent_vel
 
 
 def describing_function_damping(coulomb_friction: float, velocity_amplitude: float) -> float:
-    """b_c = N(V) = 4 fC / (pi V) of Eq. 10 [N m s] for the Coulomb friction fC [N m] and velocity amplitude V [rad/s]."""
+    """b_c = N(V) = 4 fC / (pi V) of Eq. 10 [N m s] for the Coulomb friction fC [N m] and velocity amplitude V [rad/s].
+
+    Parameters
+    ----------
+    coulomb_friction : float
+        fC [N m].
+    velocity_amplitude : float
+        V [rad/s] (not checked here: see :func:`effective_disk`).
+
+    Returns
+    -------
+    float
+        b_c [N m s].
+    """
     return 4.0 * coulomb_friction / (math.pi * velocity_amplitude)
 
 

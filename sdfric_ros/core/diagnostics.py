@@ -45,7 +45,18 @@ _LEADING_NUMBER = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)")
 
 
 def to_text(value: object) -> str:
-    """A value as a YAML scalar (the diagnostics value and ROS parameter literal format)."""
+    """A value as a YAML scalar (the diagnostics value and ROS parameter literal format).
+
+    Parameters
+    ----------
+    value : object
+        None, a bool, a float, a list or tuple of these (``[a, b]``), or anything with a ``str``.
+
+    Returns
+    -------
+    str
+        ``''`` for None, ``true``/``false``, a float's ``repr`` or ``.inf``/``-.inf``/``.nan``, else ``str(value)``.
+    """
     if value is None:
         return ""
     if isinstance(value, bool):
@@ -66,6 +77,19 @@ def from_text(text: str, *, tolerant: bool = False) -> object:
 
     With ``tolerant`` the result is a finite float or None: a value's leading number
     is taken (units after it are fine); text without one, and non-finite numbers, give None.
+
+    Parameters
+    ----------
+    text : str
+        A diagnostic value.
+    tolerant : bool
+        Read a leading number of any text (another driver's value) instead of the exact format.
+
+    Returns
+    -------
+    object
+        None, bool, int, float, a list of these (``[...]``) or ``text`` itself; with ``tolerant`` a finite
+        float or None.
     """
     if tolerant:
         match = _LEADING_NUMBER.match(text)
@@ -93,5 +117,21 @@ def from_text(text: str, *, tolerant: bool = False) -> object:
 
 
 def parameter_key(key: str) -> str:
-    """A diagnostic key reduced to its last ``.``/``/`` component (``monitor/kp`` -> ``kp``)."""
+    """A diagnostic key reduced to its last ``.``/``/`` component (``monitor/kp`` -> ``kp``).
+
+    Parameters
+    ----------
+    key : str
+        A ``diagnostic_msgs/KeyValue`` key.
+
+    Returns
+    -------
+    str
+        Stripped of surrounding white space.
+
+    Examples
+    --------
+    >>> parameter_key("monitor/kp"), parameter_key("identified.inertia")
+    ('kp', 'inertia')
+    """
     return key.replace("/", ".").rsplit(".", 1)[-1].strip()

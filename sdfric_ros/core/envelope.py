@@ -60,10 +60,10 @@ from typing import Iterable
 import numpy as np
 
 from sdfric_ros.core.contracts import Envelope
+from sdfric_ros.core.extrema import FLOOR, MIN_RELATIVE_ERROR, RestWindow, refine_extreme, rest_window
 from sdfric_ros.core.halfcycle_fit import GROWTH_FACTOR, LINEAR_BAND, fit_map, point_class
-from sdfric_ros.core.halfcycles import (EnvelopeEstimate, _amplitudes, _data_centre, _Extreme, _from_fit,
-                                       _buffer_window, _kinked_vertex, _plausible_vertex,
-                                       _rest_error, _Run, _vertex)
+from sdfric_ros.core.halfcycles import (EnvelopeEstimate, _amplitudes, _buffer_window, _data_centre, _Extreme,
+                                       _from_fit, _rest_error, _Run)
 from sdfric_ros.core.noise import LatticeEstimator, NoiseEstimator
 
 __all__ = ["LINEAR_BAND", "GROWTH_FACTOR", "K_SIGMA", "K_QUANTUM", "EnvelopeEstimate", "classify",
@@ -73,17 +73,6 @@ __all__ = ["LINEAR_BAND", "GROWTH_FACTOR", "K_SIGMA", "K_QUANTUM", "EnvelopeEsti
 K_SIGMA = 8.0
 #: ... or this many encoder steps, whichever is larger (chosen by measurement: BENCHMARKS.md, "estimator").
 K_QUANTUM = 3.0
-#: Extrema are refined over the samples where the parabola drops by up to this many hysteresis widths ...
-REFINE_WIDTH = 3.0
-#: ... but at most this fraction of the half swing (the parabola's misfit grows with the window).
-REFINE_FRACTION = 0.1
-#: On an encoder lattice the parabola spans up to this many counts below the extreme ...
-LATTICE_COUNTS = 8.0
-#: ... and at most this fraction of the half swing.
-LATTICE_FRACTION = 0.25
-#: The smallest standard error of a refined extremum over one sample's (quantization errors of nearby samples
-#: are not independent: the least-squares value alone would overstate the gain).
-MIN_RELATIVE_ERROR = 0.25
 #: Recent samples kept for the refinement of extrema and the start of a rest.
 BUFFER = 4096
 #: A velocity change this many times the run's largest so far (plus noise) is a jump: a new run.
@@ -92,7 +81,6 @@ JUMP_FACTOR = 10.0
 MAX_RUNS = 1000
 #: A setpoint this far from the data's centre, relative to the first amplitude, is a mismatch.
 SETPOINT_TOLERANCE = 0.1
-_FLOOR = 1e-12  # relative: the smallest hysteresis and rest band, for noise-free data
 
 classify = point_class  # the class of a (r, c) pair without intervals (theory)
 
@@ -146,6 +134,13 @@ class EnvelopeEstimator:
 
     # -- hysteresis -------------------------------------------------------------------------------
     def noise_std(self) -> float | None:
+        """The position noise in use: the given ``noise``, else sigma-hat.
+
+        Returns
+        -------
+        float or None
+            [rad]; None before the first noise window.
+        """
         return self.fixed_noise if self.fixed_noise is not None else self.noise.sigma()
 
     def _auto_hysteresis(self) -> float | None:
@@ -154,18 +149,39 @@ class EnvelopeEstimator:
         sigma = self.noise_std()
         if sigma is None:
             return None
-        return max(K_SIGMA * sigma, K_QUANTUM * self.lattice.quantum(), _FLOOR)
+        return max(K_SIGMA * sigma, K_QUANTUM * self.lattice.quantum(), FLOOR)
 
     def hysteresis(self) -> float | None:
-        """The hysteresis in force [rad] (None before the first noise window when automatic)."""
+        """The hysteresis in force.
+
+        Returns
+        -------
+        float or None
+            [rad]; None before the first noise window when automatic.
+        """
         return self._h
 
     # -- feeding ----------------------------------------------------------------------------------
     def update(self, t: float, x: float) -> None:
-        """Feed one sample (time [s], angle [rad]); out-of-order, repeated or non-finite samples are ignored."""
+        """Feed one sample; out-of-order, repeated or non-finite samples are ignored (counted in ``rejected``).
+
+        Parameters
+        ----------
+        t : float
+            Its time [s].
+        x : float
+            Its angle [rad].
+        """
         self._feed(t, x)
 
     def update_many(self, t: Iterable[float], x: Iterable[float]) -> None:
+        """Feed samples in order, as :meth:`update` one by one (the same result; lists are fastest).
+
+        Parameters
+        ----------
+        t, x : iterable of float
+            Times [s] and angles [rad].
+        """
         feed = self._feed
         for ti, xi in zip(t, x):
             feed(ti, xi)
@@ -273,69 +289,11 @@ class EnvelopeEstimator:
 
     def _confirm(self, run: _Run, ext: _Extreme, kind: int) -> None:
         swing = abs(ext.x - run.extrema[-1][1]) if run.extrema else math.inf
-        t_peak, x_peak, error = self._refine(ext, kind, swing, run.first_index)
+        t_peak, x_peak, error = refine_extreme(self._buffer, ext.t, ext.x, ext.index, kind, self._h or 0.0,
+                                               self.lattice.quantum(), swing, run.first_index)
         run.extrema.append((t_peak, x_peak))
         run.kinds.append(kind)
         run.errors.append(error)
-
-    def _refine(self, ext: _Extreme, kind: int, swing: float = math.inf, first_index: int = 0
-                ) -> tuple[float, float, float]:
-        """The extreme's time, position and relative error: an LS parabola, plateau middle, or the raw sample.
-
-        Two stages: a parabola through the samples within ``h`` of the extreme sample gives the vertex
-        time and the curvature; then the samples within the time the curvature needs to drop by
-        ``REFINE_WIDTH h`` (at most :data:`REFINE_FRACTION` of the half swing from the last extremum, so
-        that the parabola still fits) on either side of the vertex -- chosen by time, not by their noisy
-        values, which would bias the vertex -- give the final parabola.  The relative error is the vertex
-        value's standard error over one sample's (at least :data:`MIN_RELATIVE_ERROR`; 1 for a raw sample or
-        a plateau): the amplitude fit weighs the amplitudes by it.
-        """
-        buf = self._buffer
-        n = len(buf)
-        k = ext.index - buf[0][2]
-        if k < 0 or k >= n:
-            return ext.t, ext.x, 1.0
-        first = max(0, first_index - buf[0][2])  # never across the start of the run (a reset)
-        h = self._h or 0.0
-        width = min(REFINE_WIDTH * h, REFINE_FRACTION * 0.5 * swing)
-        quantum = self.lattice.quantum()
-        if quantum > 0.0:  # an encoder: interpolate across more counts (its error is q, not the parabola's)
-            width = max(width, min(LATTICE_COUNTS * quantum, LATTICE_FRACTION * 0.5 * swing))
-        lo = k
-        while lo > first and kind * (ext.x - buf[lo - 1][1]) <= h:
-            lo -= 1
-        hi = k
-        while hi < n - 1 and kind * (ext.x - buf[hi + 1][1]) <= h:
-            hi += 1
-        lo, hi = min(lo, max(k - 1, first)), max(hi, min(k + 1, n - 1))
-        ts = np.array([buf[i][0] for i in range(lo, hi + 1)]) - ext.t
-        xs = np.array([buf[i][1] for i in range(lo, hi + 1)])
-        equal = xs == ext.x
-        if np.count_nonzero(equal) > 1 and np.unique(xs).size < 3:
-            # a plateau (a stick; an encoder count with too few counts below it to interpolate): its middle
-            return ext.t + 0.5 * (ts[equal][0] + ts[equal][-1]), ext.x, 1.0
-        if xs.size < 3 or k == lo or k == hi:
-            return ext.t, ext.x, 1.0  # one-sided (the start of the run): the sample itself
-        stage1 = _vertex(ts, xs, kind)
-        if stage1 is None:
-            return ext.t, ext.x, 1.0
-        t_peak, x_peak, curvature, error = stage1
-        if not _plausible_vertex(x_peak, ext.x, h, curvature, ts):
-            return ext.t, ext.x, 1.0
-        if width > 0.0:
-            reach = math.sqrt(width / abs(curvature))
-            lo2, hi2 = k, k
-            while lo2 > first and buf[lo2 - 1][0] - ext.t >= t_peak - reach:
-                lo2 -= 1
-            while hi2 < n - 1 and buf[hi2 + 1][0] - ext.t <= t_peak + reach:
-                hi2 += 1
-            if hi2 - lo2 >= 2 and lo2 < k < hi2:
-                ts2 = np.array([buf[i][0] for i in range(lo2, hi2 + 1)]) - ext.t
-                xs2 = np.array([buf[i][1] for i in range(lo2, hi2 + 1)])
-                second = _kinked_vertex(ts2, xs2, kind, t_peak) if ts2.size >= 6 else _vertex(ts2, xs2, kind)
-                if second is not None and _plausible_vertex(second[1], ext.x, h, curvature, ts2):
-                    t_peak, x_peak, error = second[0], second[1], second[-1]
-        return ext.t + t_peak, x_peak, max(error, MIN_RELATIVE_ERROR)
 
     def _check_rest(self, run: _Run, t: float, x: float) -> None:
         """Sliding window of rest_time: spanning less than the hysteresis -> at rest from where it started."""
@@ -358,23 +316,11 @@ class EnvelopeEstimator:
         times, window = _buffer_window(self._buffer, start, t, run.first_index)
         if window.size < 6:
             return
-        centre = float(np.median(window))
-        scale = 1.4826 * float(np.median(np.abs(window - centre)))
         quantum = self.lattice.quantum()
-        # no trend: a slow last creep (a half-cycle smaller than the hysteresis) is not rest yet.  The drift of
-        # a line fitted to the window, against its own residual scatter (a creep is a line, not noise)
-        u = times - times.mean()
-        suu = float(u @ u)
-        slope = float(u @ (window - window.mean())) / suu if suu > 0.0 else 0.0
-        residual = window - window.mean() - slope * u
-        scatter = 1.4826 * float(np.median(np.abs(residual - np.median(residual))))
-        span = float(times[-1] - times[0])
-        if abs(slope) * span > max(4.0 * scatter * span / math.sqrt(suu) if suu > 0.0 else 0.0, 1.01 * quantum,
-                                   _FLOOR * max(1.0, abs(centre))):
+        rest = rest_window(times, window, quantum, hi[0][1] - lo[0][1])
+        if rest is None:
             return
-        band = max(4.0 * scale, 1.01 * quantum, _FLOOR * max(1.0, abs(centre)))
-        if scale == 0.0 and quantum > 0.0:  # most samples on one count (an encoder's flicker): the window's range
-            band = max(band, hi[0][1] - lo[0][1])
+        centre, band = rest.centre, rest.band
         t_rest = t
         for s in reversed(self._buffer):
             if s[0] > t:
@@ -383,28 +329,33 @@ class EnvelopeEstimator:
                 break
             t_rest = s[0]
         run.at_rest = True
-        run.centre, run.rest_scale, run.band, run.t_rest = centre, scale, band, t_rest
-        run.exit = max(self._h, 10.0 * scale, 3.0 * quantum, band)
-        # the last extremum.  A reversal confirmed inside the rest band is the last (tiny) half-cycle, at the
-        # noise: it is kept and is the last one (later ones there were noise).  Else the rest position (the
-        # robust centre), after the running extreme when that stands clear of the band (a half-cycle
-        # smaller than the hysteresis).
-        # Either way the last amplitude is uncertain by how far that reversal lies from the rest position.
-        inside = [k for k, (te, _) in enumerate(run.extrema) if te >= t_rest]
+        run.centre, run.rest_scale, run.band, run.t_rest = centre, rest.scale, band, t_rest
+        run.exit = max(self._h, 10.0 * rest.scale, 3.0 * quantum, band)
+        self._last_extremum(run, rest, quantum, window.size)
+
+    def _last_extremum(self, run: _Run, rest: RestWindow, quantum: float, n_window: int) -> None:
+        """At the start of a rest: which reversal ends the run, and how uncertain the last amplitude is.
+
+        A reversal confirmed inside the rest band is the last (tiny) half-cycle, at the noise: it is kept and
+        is the last one (later ones there were noise).  Else the rest position (the robust centre), after the
+        running extreme when that stands clear of the band (a half-cycle smaller than the hysteresis).
+        Either way the last amplitude is uncertain by how far that reversal lies from the rest position.
+        """
+        inside = [k for k, (te, _) in enumerate(run.extrema) if te >= run.t_rest]
         run.final = None
         run.final_spread = 0.0
         if inside:
             del run.extrema[inside[0] + 1:]
             del run.kinds[inside[0] + 1:]
             del run.errors[inside[0] + 1:]
-            run.final_spread = abs(run.extrema[-1][1] - centre)  # the reversal, or noise about the rest
+            run.final_spread = abs(run.extrema[-1][1] - rest.centre)  # the reversal, or noise about the rest
             return
         pending = run.hi if run.direction > 0 else run.lo if run.direction < 0 else None
-        run.final = (t_rest, centre)
-        run.final_error = _rest_error(scale, quantum, window.size, MIN_RELATIVE_ERROR)
-        if pending is not None and run.extrema and pending.t <= t_rest:
-            gap = max(5.0 * scale, 2.0 * quantum, 2.0 * band)
-            offset = run.direction * (pending.x - centre)
+        run.final = (run.t_rest, rest.centre)
+        run.final_error = _rest_error(rest.scale, quantum, n_window, MIN_RELATIVE_ERROR)
+        if pending is not None and run.extrema and pending.t <= run.t_rest:
+            gap = max(5.0 * rest.scale, 2.0 * quantum, 2.0 * rest.band)
+            offset = run.direction * (pending.x - rest.centre)
             if offset > gap:
                 self._confirm(run, pending, run.direction)
             elif offset > 0.0:
@@ -412,11 +363,22 @@ class EnvelopeEstimator:
 
     # -- reading ----------------------------------------------------------------------------------
     def estimate(self) -> EnvelopeEstimate:
-        """The estimate of the current run (the last one)."""
+        """The estimate of the current run (the last one).
+
+        Returns
+        -------
+        EnvelopeEstimate
+        """
         return self._estimate(self._run)
 
     def runs(self) -> list[EnvelopeEstimate]:
-        """Every run's estimate, the current one last (at most :data:`MAX_RUNS` finished ones)."""
+        """Every run's estimate.
+
+        Returns
+        -------
+        list of EnvelopeEstimate
+            The finished runs (at most :data:`MAX_RUNS`, the oldest dropped first), then the current one.
+        """
         return [*self.finished, self.estimate()]
 
     def _estimate(self, run: _Run) -> EnvelopeEstimate:

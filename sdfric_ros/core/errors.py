@@ -54,10 +54,37 @@ class BagWriteError(RuntimeFailure):
 
 
 def exit_status(exc: BaseException) -> int:
-    """2 for an :class:`InputError`, 1 for anything else."""
+    """2 for an :class:`InputError`, 1 for anything else.
+
+    Parameters
+    ----------
+    exc : BaseException
+        The exception that ended the command.
+
+    Returns
+    -------
+    int
+        The process exit status.
+    """
     return 2 if isinstance(exc, InputError) else 1
 
 
 def one_line(message: object) -> str:
-    """The message with all white space (newlines included) folded to single spaces."""
+    """The message with all white space (newlines included) folded to single spaces.
+
+    Parameters
+    ----------
+    message : object
+        An exception or any value (``str`` of it is taken).
+
+    Returns
+    -------
+    str
+        Without leading or trailing white space.
+
+    Examples
+    --------
+    >>> one_line(ValueError("  bad   value "))
+    'bad value'
+    """
     return " ".join(str(message).split())

@@ -26,7 +26,17 @@ _SERIES_BELOW = 1.0
 
 
 def phi1(z: float) -> float:
-    """(1 - e^{-z}) / z, exact to rounding (expm1) and 1 at z = 0."""
+    """(1 - e^{-z}) / z, exact to rounding (expm1) and 1 at z = 0.
+
+    Parameters
+    ----------
+    z : float
+        b t / m or theta (dimensionless, >= 0 in use).
+
+    Returns
+    -------
+    float
+    """
     return 1.0 if z == 0.0 else -math.expm1(-z) / z
 
 
@@ -42,21 +52,54 @@ def _series(z: float, first_term: float, ratio) -> float:
 
 
 def phi2(z: float) -> float:
-    """(z - 1 + e^{-z}) / z^2 = sum_n (-z)^n / (n + 2)!."""
+    """(z - 1 + e^{-z}) / z^2 = sum_n (-z)^n / (n + 2)!.
+
+    Parameters
+    ----------
+    z : float
+        b t / m or theta (dimensionless, >= 0 in use).
+
+    Returns
+    -------
+    float
+        1/2 at z = 0 (the series below z = 1).
+    """
     if z < _SERIES_BELOW:
         return _series(z, 0.5, lambda k: -1.0 / (k + 3))
     return (z + math.expm1(-z)) / (z * z)
 
 
 def psi(z: float) -> float:
-    """(1 - (1 + z) e^{-z}) / z^2 = sum_n (-1)^n (n + 1) z^n / (n + 2)!."""
+    """(1 - (1 + z) e^{-z}) / z^2 = sum_n (-1)^n (n + 1) z^n / (n + 2)!.
+
+    Parameters
+    ----------
+    z : float
+        b t / m or theta (dimensionless, >= 0 in use).
+
+    Returns
+    -------
+    float
+        1/2 at z = 0 (the series below z = 1).
+    """
     if z < _SERIES_BELOW:
         return _series(z, 0.5, lambda k: -(k + 2) / ((k + 1) * (k + 3)))
     return (1.0 - (1.0 + z) * math.exp(-z)) / (z * z)
 
 
 def chi(z: float) -> float:
-    """(z - 2 + (2 + z) e^{-z}) / z^2 = sum_{n>=1} (-1)^{n+1} n z^n / (n + 2)!  (~ z/6)."""
+    """(z - 2 + (2 + z) e^{-z}) / z^2 = sum_{n>=1} (-1)^{n+1} n z^n / (n + 2)!  (~ z/6).
+
+    Parameters
+    ----------
+    z : float
+        b t / m or theta (dimensionless, >= 0 in use).
+
+    Returns
+    -------
+    float
+        0 at z = 0 (the series below z = 1).
+    """
     if z < _SERIES_BELOW:
         if z == 0.0:
             return 0.0
@@ -65,7 +108,18 @@ def chi(z: float) -> float:
 
 
 def phi1_array(z: np.ndarray) -> np.ndarray:
-    """:func:`phi1` elementwise (the batch simulator's form)."""
+    """:func:`phi1` elementwise (the batch simulator's form).
+
+    Parameters
+    ----------
+    z : array_like
+        b t / m per cell (dimensionless, >= 0 in use).
+
+    Returns
+    -------
+    ndarray of float
+        The shape of ``z``.
+    """
     z = np.asarray(z, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
         out = -np.expm1(-z) / z
@@ -73,7 +127,18 @@ def phi1_array(z: np.ndarray) -> np.ndarray:
 
 
 def phi2_array(z: np.ndarray) -> np.ndarray:
-    """:func:`phi2` elementwise: Taylor terms (Horner) below 1, as many as the largest z needs; direct above."""
+    """:func:`phi2` elementwise: Taylor terms (Horner) below 1, as many as the largest z needs; direct above.
+
+    Parameters
+    ----------
+    z : array_like
+        b t / m per cell (dimensionless, >= 0 in use).
+
+    Returns
+    -------
+    ndarray of float
+        The shape of ``z``.
+    """
     z = np.asarray(z, dtype=float)
     small = z[z < _SERIES_BELOW]
     z_top = float(np.max(small)) if small.size else 0.0

@@ -18,7 +18,12 @@ def check_output(path: str | Path, option: str = "--out", formats: tuple[str, ..
     option : str
         The command-line option that gave it (the error names it).
     formats : tuple of str, optional
-        The allowed extensions (``.png``...); None accepts any.
+        The allowed extensions (``.png``...), lower case: the check ignores the path's case; None accepts any.
+
+    Returns
+    -------
+    Path
+        ``path`` unchanged (not created or opened).
 
     Raises
     ------

@@ -103,17 +103,41 @@ class MapFit:
         return self._interval(q, np.array([(1.0 - r) / c, -a0 / c, -q / c]))
 
     def delta(self) -> float | None:
-        """Delta = c / (1 + r), the stick-band half-width fC/kp [rad]."""
+        """Delta = c / (1 + r), the stick-band half-width fC/kp [rad].
+
+        Returns
+        -------
+        float or None
+            None unless c > 0 and r > -1.
+        """
         return self.c / (1.0 + self.r) if self.c > 0.0 and self.r > -1.0 else None
 
     def delta_ci(self) -> tuple[float, float] | None:
+        """The 95 % interval of :meth:`delta` [rad] (delta method from the covariance of ``(A_0, r, c)``).
+
+        Returns
+        -------
+        (float, float) or None
+            None where :meth:`delta` is None, without degrees of freedom or with a non-finite covariance.
+        """
         d = self.delta()
         if d is None:
             return None
         return self._interval(d, np.array([0.0, -d / (1.0 + self.r), 1.0 / (1.0 + self.r)]))
 
     def limit_interval(self, k: float) -> tuple[float, float] | None:
-        """The interval of ``L(k) = (1 - r) A_0 - k c``: q > k  <=>  L(k) > 0 where c > 0."""
+        """The interval of ``L(k) = (1 - r) A_0 - k c``: q > k  <=>  L(k) > 0 where c > 0.
+
+        Parameters
+        ----------
+        k : float
+            The class limit in q (e.g. -1, -:data:`LINEAR_BAND`, :data:`LINEAR_BAND`).
+
+        Returns
+        -------
+        (float, float) or None
+            The 95 % interval of L(k) [rad]; None without degrees of freedom or with a non-finite covariance.
+        """
         a0, r = self.first_amplitude, self.r
         return self._interval((1.0 - r) * a0 - k * self.c, np.array([1.0 - r, -a0, -k]))
 
@@ -121,12 +145,41 @@ class MapFit:
 @functools.lru_cache(maxsize=256)
 def t_quantile(dof: int) -> float:
     """Student's t quantile of the 95 % intervals (of the map fit and the identification) for ``dof`` degrees of
-    freedom; cached: scipy's ppf costs ~0.2 ms and every monitor status asks for several."""
+    freedom; cached: scipy's ppf costs ~0.2 ms and every monitor status asks for several.
+
+    Parameters
+    ----------
+    dof : int
+        Degrees of freedom > 0.
+
+    Returns
+    -------
+    float
+        The 97.5 % quantile (12.71 at one degree of freedom, -> 1.96 for many).
+    """
     return float(stats.t.ppf(0.5 + _LEVEL / 2, dof))
 
 
 def sequence(first: float, r: float, c: float, n: int) -> np.ndarray:
-    """``A_0 .. A_{n-1}`` of the map ``A_{k+1} = r A_k - c`` (closed form; r = 1 is the linear sequence)."""
+    """``A_0 .. A_{n-1}`` of the map ``A_{k+1} = r A_k - c`` (closed form; r = 1 is the linear sequence).
+
+    Parameters
+    ----------
+    first, r, c : float
+        A_0 [rad], the ratio and the decrement [rad] of the map.
+    n : int
+        Number of amplitudes.
+
+    Returns
+    -------
+    ndarray
+        Shape ``(n,)`` [rad]; within 1e-9 of r = 1 the expansion to first order in ``r - 1``.
+
+    Examples
+    --------
+    >>> sequence(0.4, 0.5, 0.1, 3).round(12).tolist(), sequence(0.4, 1.0, 0.1, 3).round(12).tolist()
+    ([0.4, 0.1, -0.05], [0.4, 0.3, 0.2])
+    """
     k = np.arange(n, dtype=float)
     if abs(r - 1.0) < 1e-9:
         return first - c * k + 0.5 * (r - 1.0) * k * (2.0 * first - c * (k - 1.0))
@@ -161,6 +214,18 @@ def fit_map(amplitudes: np.ndarray, *, amplitude_std: float = 0.0, relative_std:
         The measurement error of one amplitude [rad]: a floor for the Huber scale.
     relative_std : array_like, optional
         Each amplitude's error relative to the others' (weights 1 / relative_std**2; default all equal).
+    iterations : int
+        The most Gauss-Newton steps.
+
+    Returns
+    -------
+    MapFit
+        The fit on ``n - 3`` degrees of freedom (intervals None below four amplitudes).
+
+    Raises
+    ------
+    ValueError
+        Fewer than three amplitudes.
     """
     with np.errstate(all="ignore"):  # a diverging run's amplitudes reach 1e100: non-finite results are handled
         return _fit_map(np.asarray(amplitudes, dtype=float), amplitude_std, relative_std, iterations)
@@ -217,6 +282,20 @@ def _fit_map(y: np.ndarray, amplitude_std: float, relative_std: np.ndarray | Non
 def point_class(r: float, c: float, first_amplitude: float) -> tuple[Envelope, float | None]:
     """The class of the point estimate alone (no interval): what the fitted numbers say.
 
+    Parameters
+    ----------
+    r, c : float
+        The map's ratio and decrement [rad].
+    first_amplitude : float
+        A_0 [rad].
+
+    Returns
+    -------
+    (Envelope, float or None)
+        The class from ``q = (1 - r) A_0 / c`` (growing below -1, concave below -:data:`LINEAR_BAND`, linear
+        up to :data:`LINEAR_BAND`, else convex) and q; where c <= 0 or not finite, growing for r >= 1 else
+        convex, and q None.
+
     Examples
     --------
     >>> [str(point_class(r, 0.04, 0.4)[0]) for r in (1.09, 1.0, 0.9, 1.2)]
@@ -243,7 +322,18 @@ def _above(iv: tuple[float, float] | None) -> bool:
 
 
 def confident_class(fit: MapFit) -> Envelope:
-    """The class whose region holds q's whole 95 % interval, else ``undecided`` (see the module docstring)."""
+    """The class whose region holds q's whole 95 % interval, else ``undecided`` (see the module docstring).
+
+    Parameters
+    ----------
+    fit : MapFit
+
+    Returns
+    -------
+    Envelope
+        ``growing`` also where the last amplitude exceeds the first by more than ``GROWTH_FACTOR - 1`` of it
+        and by more than ``4 sqrt 2`` amplitude_std, whatever the fit says.
+    """
     amplitudes = fit.amplitudes
     rise = float(amplitudes[-1] - amplitudes[0])
     if rise > (GROWTH_FACTOR - 1.0) * abs(amplitudes[0]) and rise > 4.0 * math.sqrt(2.0) * fit.amplitude_std:

@@ -52,13 +52,45 @@ class EnvelopeEstimate:
     end: str = "data"  # why the run ended: data (still going), moved (after a rest), jump, reset (told)
 
     def friction(self, kp: float) -> float | None:
-        """Identified Coulomb friction fC ~ kp Delta [N m]."""
+        """Identified Coulomb friction fC ~ kp Delta [N m].
+
+        Parameters
+        ----------
+        kp : float
+            The loop's gain [N m/rad].
+
+        Returns
+        -------
+        float or None
+            None where :attr:`delta` is None.
+        """
         return None if self.delta is None else kp * self.delta
 
     def friction_ci(self, kp: float) -> tuple[float, float] | None:
+        """The 95 % interval of :meth:`friction` [N m]: kp times :attr:`delta_ci`.
+
+        Parameters
+        ----------
+        kp : float
+            As in :meth:`friction`.
+
+        Returns
+        -------
+        (float, float) or None
+            None where :attr:`delta_ci` is None.
+        """
         return None if self.delta_ci is None else (kp * self.delta_ci[0], kp * self.delta_ci[1])
 
     def as_dict(self) -> dict:
+        """The estimate as a plain mapping.
+
+        Returns
+        -------
+        dict
+            The fields except ``amplitudes``/``amplitude_times`` (``n_amplitudes`` instead), ``point_envelope``,
+            ``t_start`` and ``end``; intervals as ``[low, high]`` lists, ``warnings`` as a list; non-finite
+            values kept (:func:`~sdfric_ros.core.run_report.run_keys` makes them None).
+        """
         return {"envelope": self.envelope, "r": self.r, "c": self.c, "q": self.q,
                 "limit_cycle_amplitude": self.limit_cycle_amplitude, "delta": self.delta,
                 "t_rest": self.t_rest, "x_rest": self.x_rest, "n_amplitudes": len(self.amplitudes),

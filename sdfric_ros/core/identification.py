@@ -75,6 +75,13 @@ class Identification:
         return self.inertia is not None
 
     def as_dict(self) -> dict:
+        """The identification as a plain mapping.
+
+        Returns
+        -------
+        dict
+            Every field but ``cov``; intervals as ``[low, high]`` lists, ``notes`` as a list.
+        """
         pair = (lambda iv: None if iv is None else [float(iv[0]), float(iv[1])])
         return {"inertia": self.inertia, "viscous_damping": self.viscous_damping,
                 "coulomb_friction": self.coulomb_friction, "inertia_ci": pair(self.inertia_ci),
@@ -166,6 +173,7 @@ class Identifier:
         self._vmax = 0.0
 
     def break_run(self) -> None:
+        """Forget the previous sample and close the open chunks: no interval spans the break."""
         self._prev = None
         self._close()
 
@@ -174,6 +182,18 @@ class Identifier:
             eq.close()
 
     def update(self, t: float, x: float, v: float | None, u: float | None) -> None:
+        """Feed one sample; with the previous one it makes an interval equation where the interval is usable.
+
+        Parameters
+        ----------
+        t : float
+            Time [s] (a non-increasing time ends the slip: no equation).
+        x : float
+            Position [rad].
+        v, u : float or None
+            Velocity [rad/s] and applied torque [N m] (JointState ``effort``); None or non-finite (and a
+            non-finite ``x``) is a :meth:`break_run`.
+        """
         self.samples += 1
         have_v = v is not None and math.isfinite(v)
         have_u = u is not None and math.isfinite(u)
@@ -201,7 +221,16 @@ class Identifier:
         eq["equal"].add_interval(dv, dx, sdt, u if u == u0 else None, dt)
 
     def result(self) -> Identification:
-        """m, b, fC and their 95 % intervals from the equations so far (or why not)."""
+        """m, b, fC and their 95 % intervals from the equations so far (or why not).
+
+        The open chunk counts too; the accumulated state is left as it was, so :meth:`update` may go on.
+
+        Returns
+        -------
+        Identification
+            From the reading of the torque (:data:`CONVENTIONS`) with the smallest residual variance; without
+            torque, velocity or :data:`MIN_INTERVALS` chunks, nothing identified and ``notes`` saying why.
+        """
         if self.samples and not self.with_torque:
             return Identification(notes=("no applied torque in the data: m, b, fC cannot be identified (fC "
                                          "follows from the envelope when kp is known)",))
@@ -248,6 +277,11 @@ def identify(t: np.ndarray, x: np.ndarray, v: np.ndarray | None, u: np.ndarray |
         Velocities [rad/s] (None: not recorded).
     u : array_like or None
         The applied torque at each sample [N m] (JointState ``effort``; None: not recorded).
+
+    Returns
+    -------
+    Identification
+        As :meth:`Identifier.result` after feeding every sample.
     """
     t = np.asarray(t, dtype=float)
     nan = np.full(t.size, math.nan)
@@ -268,6 +302,27 @@ def with_envelope(ident: Identification, r: float | None, r_ci: tuple[float, flo
     ratio ``r = rho^{pi/vartheta}`` of every cycle; given m, kp and tau, ``b`` is the root of
     ``r(b) = r_measured`` (r decreases with b) and ``fC = kp Delta``.  Intervals: the ends of r's
     interval, widened by m's (added in quadrature).  Without kp and tau, or an envelope, ``ident`` as is.
+
+    Parameters
+    ----------
+    ident : Identification
+        From :func:`identify` or :meth:`Identifier.result`; its m (> 0) and m's interval are used.
+    r, r_ci : float or None, (float, float) or None
+        The envelope's half-cycle ratio and its 95 % interval.
+    delta, delta_ci : float or None, (float, float) or None
+        The envelope's Delta = c / (1 + r) [rad] and its interval.
+    kp : float or None
+        The loop's gain [N m/rad].
+    sample_period : float or None
+        tau [s].
+
+    Returns
+    -------
+    Identification
+        ``ident`` with b, fC = kp delta and their intervals replaced (fC without an interval where
+        ``delta_ci`` is None: the interval equations' one belongs to another estimate), and a note;
+        ``ident`` with a note where no b gives the measured r or an end of ``r_ci`` (or r at m + m's
+        half-width); ``ident`` itself where an input is missing.
     """
     from dataclasses import replace
 
@@ -311,13 +366,14 @@ def with_envelope(ident: Identification, r: float | None, r_ci: tuple[float, flo
     m_half = 0.5 * (ident.inertia_ci[1] - ident.inertia_ci[0]) if ident.inertia_ci else 0.0
     b_m = solve(m + m_half, r) if m_half > 0.0 else b
     if None in ends or b_m is None:
-        return ident
+        return replace(ident, notes=(*ident.notes, "the envelope's interval of r reaches beyond what this m, kp, "
+                                                   "tau allow: b from the interval equations"))
     b_lo, b_hi = min(ends), max(ends)
     spread_m = abs(b_m - b)
     b_ci = (b - math.hypot(b - b_lo, spread_m), b + math.hypot(b_hi - b, spread_m))
     fc = kp * delta
     fc_ci = None if delta_ci is None else (kp * delta_ci[0], kp * delta_ci[1])
     return replace(ident, viscous_damping=b, viscous_damping_ci=b_ci, coulomb_friction=fc,
-                   coulomb_friction_ci=fc_ci or ident.coulomb_friction_ci,
+                   coulomb_friction_ci=fc_ci,
                    notes=(*ident.notes, "b from the envelope's half-cycle ratio r given m, kp and tau; fC = kp c / "
                                         "(1 + r) from the envelope"))

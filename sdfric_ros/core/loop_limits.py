@@ -49,12 +49,30 @@ def eq24_applies(control: ControlParameters, disk: DiskParameters) -> bool:
     """Whether the paper's Eq. 23/24 describe this loop: no delay, no derivative term, fS = fC.
 
     (Quantization alone keeps them: the controller's error is below q/2; its bounds are reported apart.)
+
+    Parameters
+    ----------
+    control, disk : ControlParameters, DiskParameters
+
+    Returns
+    -------
+    bool
     """
     return control.input_delay == 0.0 and control.kd == 0.0 and not disk.has_stiction
 
 
 def kp_cr_method(control: ControlParameters, disk: DiskParameters) -> str:
-    """``eq24`` where :func:`eq24_applies`, else ``simulated``."""
+    """``eq24`` where :func:`eq24_applies`, else ``simulated``.
+
+    Parameters
+    ----------
+    control, disk : ControlParameters, DiskParameters
+
+    Returns
+    -------
+    str
+        How kp_cr and the Coulomb verdict are computed (the ``kp_cr_method`` key).
+    """
     return "eq24" if eq24_applies(control, disk) else "simulated"
 
 
@@ -73,7 +91,20 @@ def cancellable(event: threading.Event, kernel: str = "compiled") -> Iterator[No
     ``kernel`` is the batch kernel they run (:func:`~sdfric_ros.core.batch.simulate_batch`): a node's
     background thread takes ``"numpy"``, which never compiles -- the first compiled call of a fresh install
     holds the interpreter for seconds (numba's JIT), and a node must keep serving its callbacks and stop on a
-    signal meanwhile; the verdicts agree to rounding."""
+    signal meanwhile; the verdicts agree to rounding.
+
+    Parameters
+    ----------
+    event : threading.Event
+        Set (from any thread) to abandon the limits being computed in this thread.
+    kernel : str
+        ``"compiled"`` or ``"numpy"``.
+
+    Yields
+    ------
+    None
+        The block runs with the event and kernel in force for its thread; both are reset after it.
+    """
     _CANCEL.event, _CANCEL.kernel = event, kernel
     try:
         yield
@@ -110,7 +141,22 @@ def _span(duration: float, taus: np.ndarray) -> float:
 def simulated_coulomb_stable(disk: DiskParameters, control: ControlParameters, x0: float,
                              duration: float = 5.0) -> bool:
     """Whether the exact run from the amplitude ``x0`` about the setpoint (v0 = 0) comes to rest within
-    ``duration`` (at most :data:`MAX_RUN_SAMPLES` intervals)."""
+    ``duration`` (at most :data:`MAX_RUN_SAMPLES` intervals).
+
+    Parameters
+    ----------
+    disk, control : DiskParameters, ControlParameters
+        Every extension included (fS, kd, delay, quantum, clamp).
+    x0 : float
+        Initial amplitude about the setpoint [rad] (its sign is ignored).
+    duration : float
+        Simulated time [s].
+
+    Returns
+    -------
+    bool
+        True if the outcome is ``rest``; a run still moving at the end is not.
+    """
     tau = np.array([control.sample_period])
     return bool(_batch(disk, control, tau, np.array([control.kp]), abs(x0), _span(duration, tau))[0])
 
@@ -192,6 +238,16 @@ def simulated_tau_safe(disk: DiskParameters, control: ControlParameters, x0: flo
     """The largest tau at this kp whose exact run from ``x0`` comes to rest, to :data:`KP_CR_RTOL` relative.
 
     Scanned from tau/10 to 10 tau; None where even tau/10 does not come to rest or 10 tau still does.
+
+    Parameters
+    ----------
+    disk, control, x0, duration
+        As in :func:`simulated_coulomb_stable`; ``control.sample_period`` is the centre of the scan.
+
+    Returns
+    -------
+    float or None
+        tau_safe [s] (the last period at rest before the first one that is not); None also for kp = 0 or x0 = 0.
     """
     if control.kp <= 0.0 or x0 == 0.0:
         return None
@@ -224,7 +280,17 @@ def _as_value(values: np.ndarray) -> float | None:
 
 
 def passivity_kp(disk: DiskParameters, control: ControlParameters) -> float:
-    """Abbott & Okamura's passivity bound ``min(2 b/tau, 2 fC/q)`` [N m/rad] (2 b/tau for q = 0)."""
+    """Abbott & Okamura's passivity bound ``min(2 b/tau, 2 fC/q)`` [N m/rad] (2 b/tau for q = 0).
+
+    Parameters
+    ----------
+    disk, control : DiskParameters, ControlParameters
+        b, fC; tau and the position quantum q.
+
+    Returns
+    -------
+    float
+    """
     bound = 2.0 * disk.viscous_damping / control.sample_period
     if control.position_quantum > 0.0:
         bound = min(bound, 2.0 * disk.coulomb_friction / control.position_quantum)
@@ -232,7 +298,17 @@ def passivity_kp(disk: DiskParameters, control: ControlParameters) -> float:
 
 
 def rest_band(disk: DiskParameters, control: ControlParameters) -> float:
-    """Half-width [rad] of the band about the setpoint where the disk can rest: fS/kp + q/2 (inf for kp = 0)."""
+    """Half-width [rad] of the band about the setpoint where the disk can rest: fS/kp + q/2 (inf for kp = 0).
+
+    Parameters
+    ----------
+    disk, control : DiskParameters, ControlParameters
+        fS; kp and the position quantum q.
+
+    Returns
+    -------
+    float
+    """
     if control.kp <= 0.0:
         return math.inf
     return disk.static_friction / control.kp + 0.5 * control.position_quantum

@@ -1,9 +1,9 @@
 """The measurement noise and the encoder step of a position signal, estimated online from the data.
 
 :class:`NoiseEstimator` gives sigma-hat, the standard deviation of white position
-noise: the second differences ``x[j] - 2 x[j-1] + x[j-2]`` are cut into windows of
-:data:`WINDOW`; each window's robust scale (1.4826 MAD / sqrt 6: the second
-difference of white noise has variance 6 sigma^2) goes into a histogram, and
+noise: the third differences ``x[j] - 3 x[j-1] + 3 x[j-2] - x[j-3]`` are cut into windows of
+:data:`WINDOW`; each window's robust scale (1.4826 MAD / sqrt 20: the third
+difference of white noise has variance 20 sigma^2) goes into a histogram, and
 sigma-hat is its :data:`QUANTILE`.  Windows where the disk stands still measure the
 noise alone; windows in motion also see the signal's own curvature, so they can
 only make sigma-hat larger -- an overestimate, which is the safe side for a
@@ -78,7 +78,17 @@ class NoiseEstimator:
         self._sigma: float | None = None  # sigma() of the windows so far (it changes only when one is added)
 
     def update(self, x: float) -> bool:
-        """Feed one position; True when a window was completed (sigma-hat may have changed)."""
+        """Feed one position; True when a window was completed (sigma-hat may have changed).
+
+        Parameters
+        ----------
+        x : float
+            The next position sample [rad].
+
+        Returns
+        -------
+        bool
+        """
         x1, x2, x3 = self._x1, self._x2, self._x3
         self._x3, self._x2, self._x1 = x2, x1, x
         if x3 is None:
@@ -104,7 +114,14 @@ class NoiseEstimator:
         self.counts[min(max(k, 0), _N_BINS - 1)] += 1
 
     def sigma(self) -> float | None:
-        """sigma-hat [rad] (None before the first window; 0 when the quantile window is noise-free)."""
+        """sigma-hat [rad] (None before the first window; 0 when the quantile window is noise-free).
+
+        Returns
+        -------
+        float or None
+            The centre of the histogram bin holding the :data:`QUANTILE` of the window scales (100 bins
+            a decade: within 1.2 % of the scale itself).
+        """
         if self._sigma is None and self.n_windows:  # asked for every sample (the identifier): computed once a window
             rank = QUANTILE * (self.n_windows - 1)
             if rank < self.zero_windows:
@@ -136,6 +153,13 @@ class LatticeEstimator:
         return counts <= _MAX_COUNTS and abs(counts - round(counts)) <= 1e-6 * max(1.0, counts)
 
     def update(self, x: float) -> None:
+        """Feed one position; a non-zero step from the previous one is checked against the candidate q.
+
+        Parameters
+        ----------
+        x : float
+            The next position sample [rad].
+        """
         prev, self._prev = self._prev, x
         if prev is None:
             return
@@ -157,7 +181,14 @@ class LatticeEstimator:
         self.n_on += on
 
     def quantum(self) -> float:
-        """q-hat [rad], or 0 when the positions are not on a lattice (or too few steps were seen)."""
+        """q-hat [rad], or 0 when the positions are not on a lattice (or too few steps were seen).
+
+        Returns
+        -------
+        float
+            The smallest non-zero step seen, once at least :data:`LATTICE_MIN_STEPS` steps are remembered and
+            :data:`LATTICE_FRACTION` of them are integer multiples of it; else 0.0.
+        """
         if self.n_steps < LATTICE_MIN_STEPS or self.n_on < LATTICE_FRACTION * self.n_steps:
             return 0.0
         return self.step

@@ -25,158 +25,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from sdfric_ros.core.errors import ParameterError
+from sdfric_ros.core.validation import LIMITS, Limit, check_double, check_real, describe_range, shown  # noqa: F401
 
 __all__ = ["check_real", "check_double", "describe_range", "shown", "Limit", "LIMITS", "DiskParameters",
            "ControlParameters", "quantize", "delay_split", "delay_split_arrays", "InitialState", "Dimensionless", "dimensionless",
            "EXTENSION_DEFAULTS", "disk_from_mapping", "control_from_mapping"]
-
-
-def shown(value: object, limit: int = 60) -> str:
-    """``repr(value)`` for a message, cut to ``limit`` characters (a 100,000-character value is not echoed).
-
-    >>> shown("x" * 1000)[:8], len(shown("x" * 1000))
-    ("'xxxxxxx", 66)
-    """
-    text = repr(value)
-    return text if len(text) <= limit else text[:limit] + " [...]"
-
-
-def check_real(name: str, value: object, *, low: float | None = None, high: float | None = None,
-               low_open: bool = False, high_open: bool = False, allow_inf: bool = False) -> float:
-    """``value`` as a float, or a :class:`ParameterError` naming it and the allowed range.
-
-    Parameters
-    ----------
-    name : str
-        The name in the message.
-    value : object
-        A number, or a numeric string (command line); bools are refused.
-    low, high : float, optional
-        Bounds (inclusive unless ``low_open``/``high_open``).
-    allow_inf : bool
-        Whether +-inf is allowed.
-
-    Returns
-    -------
-    float
-
-    Raises
-    ------
-    ParameterError
-
-    Examples
-    --------
-    >>> check_real("tau", 0.001, low=0.0, low_open=True)
-    0.001
-    >>> check_real("tau", 0.0, low=0.0, low_open=True)  # doctest: +IGNORE_EXCEPTION_DETAIL
-    Traceback (most recent call last):
-    ParameterError: tau = 0 is out of range: allowed tau > 0 (finite)
-    """
-    # the common case, checked without building the message (parameters are built in loops: a root search)
-    if type(value) is float and math.isfinite(value) \
-            and (low is None or value > low or (value == low and not low_open)) \
-            and (high is None or value < high or (value == high and not high_open)):
-        return value
-    allowed = describe_range(name, low=low, high=high, low_open=low_open, high_open=high_open,
-                             allow_inf=allow_inf)
-    if isinstance(value, bool):
-        raise ParameterError(f"{name} = {value!r} is a boolean, not a number: allowed {allowed}")
-    if not isinstance(value, (int, float)):
-        try:
-            value = float(value)  # numpy scalars, numeric strings from the command line
-        except (TypeError, ValueError, OverflowError):
-            raise ParameterError(f"{name} = {shown(value)} is not a number: allowed {allowed}") from None
-    try:
-        value = float(value)
-    except OverflowError:  # an integer beyond the float range
-        raise ParameterError(f"{name} = {shown(value)} is out of range: allowed {allowed}") from None
-    if math.isnan(value) or (math.isinf(value) and not allow_inf):
-        raise ParameterError(f"{name} = {value} is not finite: allowed {allowed}")
-    bad = ((low is not None and (value < low or (low_open and value == low)))
-           or (high is not None and (value > high or (high_open and value == high))))
-    if bad:
-        raise ParameterError(f"{name} = {value:g} is out of range: allowed {allowed}")
-    return value
-
-
-def check_double(name: str, value: object, limit: "Limit") -> float:
-    """A double of a ROS parameter or a ROS params file: the same rule for the nodes and the CLI.
-
-    An integer is refused (rcl would make it an integer parameter: ``write 1.0``), a boolean or
-    a string too; the value must be within ``limit``.
-
-    >>> check_double("kp", 0.5, LIMITS["kp"])
-    0.5
-    >>> check_double("kp", 1, LIMITS["kp"])  # doctest: +IGNORE_EXCEPTION_DETAIL
-    Traceback (most recent call last):
-    ParameterError: kp = 1 has the wrong type (integer): write 1.0; allowed 0 <= kp <= 1e+06 (finite)
-    """
-    if isinstance(value, int) and not isinstance(value, bool):
-        raise ParameterError(f"{name} = {value} has the wrong type (integer): write {value}.0; allowed "
-                             f"{limit.describe(name)}")
-    if not isinstance(value, float):
-        raise ParameterError(f"{name} = {shown(value)} has the wrong type: expected a floating-point number; "
-                             f"allowed {limit.describe(name)}")
-    return limit.check(value, name)
-
-
-def describe_range(name: str, *, low: float | None = None, high: float | None = None,
-                   low_open: bool = False, high_open: bool = False, allow_inf: bool = False) -> str:
-    """Human-readable allowed range, e.g. ``'0 <= x <= 1 (finite)'``."""
-    parts = []
-    if low is not None:
-        parts.append(f"{low:g} {'<' if low_open else '<='} ")
-    parts.append(name)
-    if high is not None:
-        parts.append(f" {'<' if high_open else '<='} {high:g}")
-    text = "".join(parts)
-    if low is not None and high is None:
-        text = f"{name} {'>' if low_open else '>='} {low:g}"
-    return text + ("" if allow_inf else " (finite)")
-
-
-@dataclass(frozen=True)
-class Limit:
-    """The range a user may give a quantity: every input path (CLI flags, config files, node parameters) uses it.
-
-    The ranges are wide (a 1 mm disk to a flywheel, 0.1 us to 10 s samples) and keep every derived
-    quantity finite: without them a value like ``--m 5e-324`` or ``--tau 1e308`` overflows.
-    """
-
-    low: float | None
-    high: float | None
-    low_open: bool = False
-    allow_inf: bool = False
-
-    def check(self, value: object, name: str) -> float:
-        return check_real(name, value, low=self.low, high=self.high, low_open=self.low_open,
-                          allow_inf=self.allow_inf)
-
-    def describe(self, name: str) -> str:
-        return describe_range(name, low=self.low, high=self.high, low_open=self.low_open, allow_inf=self.allow_inf)
-
-
-#: The allowed ranges of the quantities users give (SI units), by parameter name.
-LIMITS: dict[str, Limit] = {
-    "inertia": Limit(1e-12, 1e3),
-    "viscous_damping": Limit(0.0, 1e3),
-    "coulomb_friction": Limit(0.0, 1e3),
-    "initial_position": Limit(-1e6, 1e6),
-    "initial_velocity": Limit(-1e6, 1e6),
-    "sample_period": Limit(1e-7, 10.0),
-    "kp": Limit(0.0, 1e6),
-    "setpoint": Limit(-1e6, 1e6),
-    "max_effort": Limit(0.0, math.inf, low_open=True, allow_inf=True),
-    "static_friction": Limit(0.0, 1e3),
-    "kd": Limit(0.0, 1e3),
-    "input_delay": Limit(0.0, 10.0),
-    "position_quantum": Limit(0.0, 1.0),
-    "position_noise": Limit(0.0, 1.0),
-    "velocity_amplitude": Limit(1e-9, 1e9),
-    "duration": Limit(0.0, 1e6, low_open=True),
-    "theta": Limit(1e-9, 1e4),
-    "sigma_over_x0": Limit(1e-100, 1e100),
-}
 
 
 @dataclass(frozen=True)
@@ -221,7 +74,17 @@ class DiskParameters:
         return self.viscous_damping / self.inertia
 
     def with_damping(self, viscous_damping: float, coulomb_friction: float | None = None) -> "DiskParameters":
-        """A copy with other damping (the effective-viscous-damping model uses this); fS = fC then."""
+        """A copy with other damping (the effective-viscous-damping model uses this); fS = fC then.
+
+        Parameters
+        ----------
+        viscous_damping, coulomb_friction : float
+            b [N m s] and fC [N m] (None: this disk's fC).
+
+        Returns
+        -------
+        DiskParameters
+        """
         return DiskParameters(self.inertia, viscous_damping,
                               self.coulomb_friction if coulomb_friction is None else coulomb_friction)
 
@@ -260,13 +123,31 @@ class ControlParameters:
         return self.kd == 0.0 and self.input_delay == 0.0 and self.position_quantum == 0.0
 
     def measure(self, position: float) -> float:
-        """The position the controller sees: :func:`quantize` with this quantum."""
+        """The position the controller sees: :func:`quantize` with this quantum.
+
+        Parameters
+        ----------
+        position : float
+
+        Returns
+        -------
+        float
+        """
         return quantize(position, self.position_quantum)
 
     def command(self, position: float, previous: float | None = None) -> float:
         """The ZOH torque for a seen position ``x^_j`` (and ``x^_{j-1}`` for kd > 0; None: the same sample).
 
         ``clamp(-kp (x^_j - x_d) - kd (x^_j - x^_{j-1}) / tau, +-max_effort)``; with kd = 0 exactly the P law.
+
+        Parameters
+        ----------
+        position, previous : float
+            x^_j and x^_{j-1} [rad] (from :meth:`measure`).
+
+        Returns
+        -------
+        float
         """
         u = -self.kp * (position - self.setpoint)
         if self.kd != 0.0 and previous is not None:
@@ -278,13 +159,29 @@ class ControlParameters:
         return u
 
     def delay_split(self) -> tuple[int, float]:
-        """The delay as ``(n, offset)``: d = n tau + offset with 0 <= offset < tau (within 1e-9 tau)."""
+        """The delay as ``(n, offset)``: d = n tau + offset with 0 <= offset < tau (within 1e-9 tau).
+
+        Returns
+        -------
+        (int, float)
+        """
         return delay_split(self.input_delay, self.sample_period)
 
 
 def quantize(x: float, quantum: float) -> float:
     """An encoder's reading of ``x``: ``q floor(x/q + 1/2)`` (``x`` itself for q = 0).
 
+    Parameters
+    ----------
+    x, quantum : float
+        The position and q >= 0 [rad].
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
     >>> quantize(0.0123456, 1e-3), quantize(0.0123456, 0.0)
     (0.012, 0.0123456)
     """
@@ -294,6 +191,17 @@ def quantize(x: float, quantum: float) -> float:
 def delay_split(input_delay: float, sample_period: float) -> tuple[int, float]:
     """``d = n tau + offset``, n whole samples and 0 <= offset < tau (an offset within 1e-9 tau of 0 or tau is 0).
 
+    Parameters
+    ----------
+    input_delay, sample_period : float
+        d >= 0 and tau > 0 [s] (not checked).
+
+    Returns
+    -------
+    (int, float)
+
+    Examples
+    --------
     >>> delay_split(5e-4, 1e-3), delay_split(1e-3, 1e-3), delay_split(2.5e-3, 1e-3)[0]
     ((0, 0.0005), (1, 0.0), 2)
     """
@@ -302,7 +210,17 @@ def delay_split(input_delay: float, sample_period: float) -> tuple[int, float]:
 
 
 def delay_split_arrays(input_delay, sample_period) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`delay_split` elementwise (the batch simulator's cells): whole samples (int64) and offsets."""
+    """:func:`delay_split` elementwise (the batch simulator's cells): whole samples (int64) and offsets.
+
+    Parameters
+    ----------
+    input_delay, sample_period : array_like
+        d and tau [s], broadcast together.
+
+    Returns
+    -------
+    (ndarray, ndarray)
+    """
     delay = np.asarray(input_delay, dtype=float)
     tau = np.asarray(sample_period, dtype=float)
     whole = np.floor(delay / tau + 1e-9)
@@ -369,7 +287,16 @@ def _number(mapping: dict, key: str, default: float) -> float:
 
 def disk_from_mapping(mapping: dict) -> DiskParameters:
     """The disk of a parameter mapping (``inertia``, ``viscous_damping``, ``coulomb_friction``, and
-    ``static_friction`` where a negative value, the nodes' default -1, is fS = fC)."""
+    ``static_friction`` where a negative value, the nodes' default -1, is fS = fC).
+
+    Parameters
+    ----------
+    mapping : dict
+
+    Returns
+    -------
+    DiskParameters
+    """
     fs = _number(mapping, "static_friction", -1.0)
     return DiskParameters(mapping["inertia"], mapping["viscous_damping"], mapping["coulomb_friction"],
                           None if fs < 0.0 else fs)
@@ -377,7 +304,18 @@ def disk_from_mapping(mapping: dict) -> DiskParameters:
 
 def control_from_mapping(mapping: dict, setpoint: float | None = None) -> ControlParameters:
     """The controller of a parameter mapping (``sample_period``, ``kp``, ``setpoint``, ``max_effort``, ``kd``,
-    ``input_delay``, ``position_quantum``; missing extensions are the paper's loop)."""
+    ``input_delay``, ``position_quantum``; missing extensions are the paper's loop).
+
+    Parameters
+    ----------
+    mapping : dict
+    setpoint : float, optional
+        Instead of the mapping's [rad].
+
+    Returns
+    -------
+    ControlParameters
+    """
     return ControlParameters(mapping["sample_period"], mapping["kp"],
                              _number(mapping, "setpoint", 0.0) if setpoint is None else setpoint,
                              _number(mapping, "max_effort", math.inf), _number(mapping, "kd", 0.0),

@@ -45,6 +45,18 @@ SIMULATION_KEYS = tuple(SimulationRow.__annotations__)
 def finite_or_none(value: float | None) -> float | None:
     """JSON has no inf/nan: those become null.
 
+    Parameters
+    ----------
+    value : float or None
+        Anything ``float`` takes (an int, a numpy scalar).
+
+    Returns
+    -------
+    float or None
+        ``float(value)``, or None for None, inf and NaN.
+
+    Examples
+    --------
     >>> finite_or_none(float("inf")), finite_or_none(2), finite_or_none(None)
     (None, 2.0, None)
     """
@@ -159,7 +171,8 @@ def _dominant(disk: DiskParameters, control: ControlParameters) -> tuple[float, 
 @dataclass(frozen=True)
 class PredictedEnvelope:
     """The envelope the theory predicts: ``A_{k+1} = r A_k - c`` with ``r = rho^{pi/vartheta}``,
-    ``c = Delta (1 + r)``, ``Delta = fC/kp``, classified from ``first_amplitude``."""
+    ``c = Delta (1 + r)``, ``Delta = fC/kp`` (where the prediction is simulated: ``fS/kp``, the stick band),
+    classified from ``first_amplitude``."""
 
     envelope: Envelope
     r: float
@@ -202,7 +215,25 @@ def predicted_envelope(disk: DiskParameters, control: ControlParameters, first_a
 @lru_cache(maxsize=64)
 def simulated_envelope(disk: DiskParameters, control: ControlParameters, first_amplitude: float,
                        duration: float = 5.0) -> PredictedEnvelope:
-    """The envelope of the exact run from ``x_d + |A_0|`` at rest, estimated as the monitor does (noise-free)."""
+    """The envelope of the exact run from ``x_d + |A_0|`` at rest, estimated as the monitor does (noise-free).
+
+    Cached (the arguments are hashable).
+
+    Parameters
+    ----------
+    disk, control : DiskParameters, ControlParameters
+        Every extension included.
+    first_amplitude : float
+        A_0 [rad] (its sign is ignored).
+    duration : float
+        Simulated time [s].
+
+    Returns
+    -------
+    PredictedEnvelope
+        The estimated class (``growing`` where the run grows or diverges), r and c (NaN where not
+        estimated), q, and ``delta = fS / kp`` (inf for kp = 0).
+    """
     first = abs(float(first_amplitude))
     run = simulate(disk, control, InitialState(control.setpoint + first, 0.0), duration)
     env = estimate_envelope(run.t, run.x, setpoint=control.setpoint, noise=0.0)
@@ -231,6 +262,20 @@ class Margins(dict):
 def margins(disk: DiskParameters, control: ControlParameters, first_amplitude: float,
             velocity_amplitude: float | None = None) -> Margins:
     """How far the operating point ``(tau, kp)`` is from the limits of this disk (see :class:`Margins`).
+
+    Parameters
+    ----------
+    disk, control : DiskParameters, ControlParameters
+    first_amplitude : float
+        A_0 [rad] (its sign is ignored; rounded to 4 significant digits, the results being cached).
+    velocity_amplitude : float, optional
+        The describing function's V [rad/s]; None or 0: ``df_stable`` is None.
+
+    Returns
+    -------
+    Margins
+        A new dict each call; ``kp_over_kp_max`` None where kp_max = 0, ``kp_over_kp_cr`` None without
+        kp_cr, ``envelope`` None for kp = 0.
 
     Examples
     --------
@@ -300,6 +345,14 @@ class RunSummary:
     envelope: EnvelopeEstimate
 
     def as_dict(self) -> SimulationRow:
+        """The simulation keys of ``sdfric points --json``.
+
+        Returns
+        -------
+        SimulationRow
+            ``outcome``, ``t_rest``, ``x_rest`` of the run and ``envelope``, ``r``, ``c`` of the estimate
+            (inf and NaN as None).
+        """
         e = self.envelope
         return {"outcome": self.run.outcome, "t_rest": finite_or_none(self.run.t_rest),
                 "x_rest": finite_or_none(self.run.x_rest), "envelope": e.envelope,

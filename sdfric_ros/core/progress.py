@@ -22,7 +22,24 @@ from typing import TextIO
 
 
 def progress_wanted(stream: TextIO | None = None) -> bool:
-    """True when a progress bar should be drawn on ``stream`` (default stderr)."""
+    """True when a progress bar should be drawn on ``stream`` (default stderr).
+
+    Parameters
+    ----------
+    stream : file, optional
+        The stream to draw on (None: ``sys.stderr``).
+
+    Returns
+    -------
+    bool
+        False where ``CI`` is ``true``, ``1`` or ``yes`` (any case), or the stream is not an open TTY.
+
+    Examples
+    --------
+    >>> import io
+    >>> progress_wanted(io.StringIO())
+    False
+    """
     stream = sys.stderr if stream is None else stream
     if os.environ.get("CI", "").strip().lower() in ("true", "1", "yes"):
         return False
@@ -79,7 +96,13 @@ class Progress:
         self._drawn = True
 
     def stage(self, label: str) -> None:
-        """Switch the label (a new stage of the same job)."""
+        """Switch the label (a new stage of the same job).
+
+        Parameters
+        ----------
+        label : str
+            Shown left of the bar from the next draw on.
+        """
         self.label = label
 
     def close(self) -> None:

@@ -40,7 +40,22 @@ def _pair(iv: tuple[float, float] | None) -> list[float] | None:
 
 def run_keys(est: EnvelopeEstimate, kp: float | None, t0_ns: int | None) -> dict:
     """One run's keys; ``kp`` gives fC = kp Delta; ``t0_ns`` (the stamp the times count from) gives
-    ``t_rest_stamp``, the absolute stamp of the rest [ns]."""
+    ``t_rest_stamp``, the absolute stamp of the rest [ns].
+
+    Parameters
+    ----------
+    est : EnvelopeEstimate
+        One run's estimate.
+    kp : float or None
+        The loop's gain [N m/rad] (None: ``fc_identified`` and ``fc_ci`` are None).
+    t0_ns : int or None
+        The stamp [ns] the estimate's ``t_start`` counts from (None: ``t_rest_stamp`` is None).
+
+    Returns
+    -------
+    dict
+        The :data:`RUN_KEYS`, JSON-ready (inf and NaN as None, intervals as ``[low, high]``, enums as str).
+    """
     fc = est.friction(kp) if kp is not None else None
     fc_ci = est.friction_ci(kp) if kp is not None else None
     rest_stamp = None
@@ -60,7 +75,18 @@ def run_keys(est: EnvelopeEstimate, kp: float | None, t0_ns: int | None) -> dict
 
 
 def identification_keys(ident: Identification) -> dict:
-    """``identified{...}``: m, b, fC with intervals (None where not identified) and why."""
+    """``identified{...}``: m, b, fC with intervals (None where not identified) and why.
+
+    Parameters
+    ----------
+    ident : Identification
+
+    Returns
+    -------
+    dict
+        ``inertia``, ``viscous_damping``, ``coulomb_friction``, their ``_ci`` intervals, ``n_intervals`` and
+        ``notes`` (a list), JSON-ready.
+    """
     pair = _pair
     return {"inertia": finite_or_none(ident.inertia), "viscous_damping": finite_or_none(ident.viscous_damping),
             "coulomb_friction": finite_or_none(ident.coulomb_friction), "inertia_ci": pair(ident.inertia_ci),
@@ -70,6 +96,24 @@ def identification_keys(ident: Identification) -> dict:
 
 
 def flatten(prefix: str, block: dict | None) -> list[tuple[str, object]]:
-    """A nested block as diagnostics pairs ``<prefix>_<key>`` (the monitor's form of ``identified``, ``margins``)."""
+    """A nested block as diagnostics pairs ``<prefix>_<key>`` (the monitor's form of ``identified``, ``margins``).
+
+    Parameters
+    ----------
+    prefix : str
+        E.g. ``identified``.
+    block : dict or None
+        The block (None: no pairs).
+
+    Returns
+    -------
+    list of (str, object)
+        In the block's order; a ``notes`` list joined with ``"; "``.
+
+    Examples
+    --------
+    >>> flatten("identified", {"inertia": 7.6e-05, "notes": ["a", "b"]})
+    [('identified_inertia', 7.6e-05), ('identified_notes', 'a; b')]
+    """
     return [(f"{prefix}_{k}", "; ".join(v) if k == "notes" and isinstance(v, list) else v)
             for k, v in (block or {}).items()]

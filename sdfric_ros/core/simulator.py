@@ -64,12 +64,30 @@ class CommandPipeline:
         self.history: deque[float] = deque([0.0] * (self.n + 1), maxlen=self.n + 2)
 
     def push(self, command: float) -> tuple[float, float]:
+        """Take the command of the next sample.
+
+        Parameters
+        ----------
+        command : float
+            c_j [N m].
+
+        Returns
+        -------
+        (float, float)
+            The torques of ``[t_j, t_{j+1})``: ``c_{j-n-1}`` before ``t_j + offset``, ``c_{j-n}`` after.
+        """
         h = self.history
         h.append(command)  # now h[-1] = c_j, h[0] = c_{j-n-1}
         return h[0], h[1]
 
     def pending(self) -> list[float]:
-        """The commands that still act at or after the current sample (the held one included)."""
+        """The commands that still act at or after the current sample (the held one included).
+
+        Returns
+        -------
+        list of float
+            [N m], oldest first.
+        """
         h = list(self.history)
         return h[1:] if self.offset == 0.0 else h
 
@@ -78,7 +96,17 @@ class CommandPipeline:
         self.history = deque([0.0] * (self.n + 1), maxlen=self.n + 2)
 
     def settled(self, limit: float) -> bool:
-        """Every command still acting has ``|c| <= limit``."""
+        """Whether every command still acting has ``|c| <= limit``.
+
+        Parameters
+        ----------
+        limit : float
+            [N m] (the static friction: within it the disk stays stuck).
+
+        Returns
+        -------
+        bool
+        """
         return all(abs(c) <= limit for c in self.pending())
 
 
@@ -102,6 +130,18 @@ class Encoder:
         return self.quantum == 0.0 and self.noise == 0.0
 
     def read(self, x: float) -> float:
+        """One reading (one noise draw when noisy).
+
+        Parameters
+        ----------
+        x : float
+            The true angle [rad].
+
+        Returns
+        -------
+        float
+            What the controller sees [rad].
+        """
         if self.rng is not None:
             x = x + self.noise * float(self.rng.standard_normal())
         return quantize(x, self.quantum)
@@ -133,7 +173,19 @@ class SimulationResult:
         return self.x if self.measured is None else self.measured
 
     def torque_schedule(self, j: int) -> tuple[float, float, float]:
-        """``(u_before, u_after, offset)``: the torques over ``[t_j, t_j + offset)`` and ``[t_j + offset, t_{j+1})``."""
+        """The torques acting over the interval after sample j.
+
+        Parameters
+        ----------
+        j : int
+            The sample.
+
+        Returns
+        -------
+        (float, float, float)
+            ``(u_before, u_after, offset)``: the torques [N m] over ``[t_j, t_j + offset)`` and
+            ``[t_j + offset, t_{j+1})``, and the offset [s].
+        """
         n, offset = self.control.delay_split()
         before = float(self.u[j - n - 1]) if j - n - 1 >= 0 else 0.0
         after = float(self.u[j - n]) if j - n >= 0 else 0.0
@@ -170,7 +222,18 @@ class SimulationResult:
         return classify_outcome(self)
 
     def dense(self, times: Sequence[float] | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Exact positions and velocities at arbitrary ``times`` inside the run."""
+        """Exact positions and velocities at arbitrary times inside the run (closed form from the samples).
+
+        Parameters
+        ----------
+        times : array_like
+            [s], within ``[0, t[-1]]``.
+
+        Returns
+        -------
+        (numpy.ndarray, numpy.ndarray)
+            Angles [rad] and velocities [rad/s] at ``times``.
+        """
         times = np.asarray(times, dtype=float)
         tau = self.control.sample_period
         index = np.clip(np.floor(times / tau + 1e-9).astype(np.int64), 0, self.n_samples - 1)
@@ -234,6 +297,10 @@ def simulate(disk: DiskParameters, control: ControlParameters, initial: InitialS
     :class:`CommandPipeline`, so the ROS loop reproduces this sample for sample.  With the defaults
     (fS = fC, kd = d = q = 0, no noise) every interval is one :func:`propagate` with the P law's torque:
     the paper's loop, bit for bit.
+
+    Long on purpose: the sample loop is one body (measure, command, rest test, one or two closed-form
+    pieces, their events) that the compiled batch kernel repeats operation for operation; its hot values
+    stay local variables (a helper per interval would pass a dozen of them each sample).
     """
     duration = check_real("duration", duration, low=0.0)
     position_noise = LIMITS["position_noise"].check(position_noise, "position_noise")
@@ -321,6 +388,23 @@ MAX_SAMPLES = 10_000_000
 def check_samples(duration: float, sample_period: float) -> int:
     """The number of sampling instants of a run, or a ParameterError naming the limit :data:`MAX_SAMPLES`.
 
+    Parameters
+    ----------
+    duration, sample_period : float
+        [s].
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    ParameterError
+        More than :data:`MAX_SAMPLES` instants.
+
+    Examples
+    --------
+
     >>> check_samples(5.0, 2e-3)
     2501
     >>> check_samples(1.0, 1e-9)  # doctest: +IGNORE_EXCEPTION_DETAIL
@@ -337,6 +421,18 @@ def check_samples(duration: float, sample_period: float) -> int:
 
 def n_samples_for(duration: float, sample_period: float) -> int:
     """Sampling instants ``j tau`` in ``[0, duration]`` (the batch simulator counts them the same way).
+
+    Parameters
+    ----------
+    duration, sample_period : float
+        [s].
+
+    Returns
+    -------
+    int
+
+    Examples
+    --------
 
     >>> n_samples_for(5.0, 2e-3)
     2501

@@ -128,6 +128,17 @@ def advance_interval(x: float, v: float, u_before: float, u_after: float, offset
     The delayed loop's interval (the command switches ``offset`` after the sample); ``offset == 0``
     is one :func:`propagate` with ``u_after`` -- the paper's loop, operation for operation.
 
+    Parameters
+    ----------
+    x, v : float
+        Angle [rad] and angular velocity [rad/s] at the sample (``v == 0`` exactly: at rest).
+    u_before, u_after : float
+        The torques [N m] acting before and after the switch.
+    offset, dt : float
+        The switching instant after the sample, ``0 <= offset < dt``, and the interval [s].
+    disk : DiskParameters
+        m, b, fC and fS.
+
     Returns
     -------
     (x, v, events)

@@ -324,12 +324,33 @@ def p_critical(theta: float, sigma_over_x0: float) -> float | None:
 # --- the same in SI units for one disk -------------------------------------------------------
 
 def groups(disk: DiskParameters, sample_period: float, kp: float) -> tuple[float, float]:
-    """(theta, kappa) = (b tau / m, kp tau^2 / m) for a disk, a sampling period [s] and a gain [N m/rad]."""
+    """(theta, kappa) = (b tau / m, kp tau^2 / m) for a disk, a sampling period [s] and a gain [N m/rad].
+
+    Parameters
+    ----------
+    disk : DiskParameters
+    sample_period, kp : float
+        tau [s] and kp [N m/rad].
+
+    Returns
+    -------
+    (float, float)
+    """
     return disk.beta * sample_period, kp * sample_period**2 / disk.inertia
 
 
 def characteristic_si(disk: DiskParameters, control: ControlParameters) -> Characteristic:
-    """:func:`characteristic` for a disk and a controller in SI units."""
+    """:func:`characteristic` for a disk and a controller in SI units.
+
+    Parameters
+    ----------
+    disk, control : DiskParameters, ControlParameters
+        b, m; tau and kp (fC and the extensions are ignored).
+
+    Returns
+    -------
+    Characteristic
+    """
     return characteristic(*groups(disk, control.sample_period, control.kp))
 
 
@@ -411,7 +432,17 @@ def coulomb_stable(disk: DiskParameters, control: ControlParameters, x0: float) 
 
 
 def frictionless_stable(disk: DiskParameters, control: ControlParameters) -> bool:
-    """|z| < 1 with viscous damping only (kp > 0 required: kp = 0 leaves z = 1)."""
+    """|z| < 1 with viscous damping only (kp > 0 required: kp = 0 leaves z = 1).
+
+    Parameters
+    ----------
+    disk, control : DiskParameters, ControlParameters
+        As in :func:`characteristic_si`.
+
+    Returns
+    -------
+    bool
+    """
     return control.kp > 0.0 and characteristic_si(disk.with_damping(disk.viscous_damping, 0.0), control).rho < 1.0
 
 

@@ -1,0 +1,180 @@
+"""The sample-level geometry of the envelope estimator: refined extrema and the rest window.
+
+:func:`refine_extreme` places a confirmed reversal between samples (a least-squares
+parabola, or a plateau's middle on an encoder lattice); :func:`rest_window` decides
+whether a window of samples is a standstill and where its centre and band lie.
+Both read the estimator's ring of recent samples ``(t, x, index)`` and keep no
+state; :mod:`sdfric_ros.core.envelope` calls them (docs/design.md, "Envelope
+estimation on measured data").
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from sdfric_ros.core.halfcycles import _kinked_vertex, _plausible_vertex, _vertex
+
+__all__ = ["REFINE_WIDTH", "REFINE_FRACTION", "LATTICE_COUNTS", "LATTICE_FRACTION", "MIN_RELATIVE_ERROR",
+           "FLOOR", "RestWindow", "refine_extreme", "rest_window"]
+
+#: Extrema are refined over the samples where the parabola drops by up to this many hysteresis widths ...
+REFINE_WIDTH = 3.0
+#: ... but at most this fraction of the half swing (the parabola's misfit grows with the window).
+REFINE_FRACTION = 0.1
+#: On an encoder lattice the parabola spans up to this many counts below the extreme ...
+LATTICE_COUNTS = 8.0
+#: ... and at most this fraction of the half swing.
+LATTICE_FRACTION = 0.25
+#: The smallest standard error of a refined extremum over one sample's (quantization errors of nearby samples
+#: are not independent: the least-squares value alone would overstate the gain).
+MIN_RELATIVE_ERROR = 0.25
+#: Relative: the smallest hysteresis and rest band, for noise-free data.
+FLOOR = 1e-12
+
+Sample = tuple[float, float, int]  # (time [s], angle [rad], index of the sample in the whole stream)
+
+
+def refine_extreme(buffer: Sequence[Sample], t: float, x: float, index: int, kind: int, h: float,
+                   quantum: float, swing: float = math.inf, first_index: int = 0) -> tuple[float, float, float]:
+    """The extreme's time, position and relative error: an LS parabola, plateau middle, or the raw sample.
+
+    Two stages: a parabola through the samples within ``h`` of the extreme sample gives the vertex
+    time and the curvature; then the samples within the time the curvature needs to drop by
+    ``REFINE_WIDTH h`` (at most :data:`REFINE_FRACTION` of the half swing from the last extremum, so
+    that the parabola still fits) on either side of the vertex -- chosen by time, not by their noisy
+    values, which would bias the vertex -- give the final parabola.
+
+    Parameters
+    ----------
+    buffer : sequence of (float, float, int)
+        The recent samples ``(t, x, index)`` in order (the estimator's ring).
+    t, x, index
+        The extreme sample: its time [s], angle [rad] and stream index.
+    kind : int
+        +1 for a maximum, -1 for a minimum.
+    h : float
+        The hysteresis in force [rad] (0 when none yet).
+    quantum : float
+        The encoder step q-hat [rad]; 0 without a lattice.
+    swing : float
+        The distance from the previous extremum [rad] (bounds the refinement window).
+    first_index : int
+        The run's first stream index: the refinement never reaches across it (a reset).
+
+    Returns
+    -------
+    (float, float, float)
+        The vertex time [s] and angle [rad], and its standard error over one sample's (at least
+        :data:`MIN_RELATIVE_ERROR`; 1 for the raw sample or a plateau's middle): the amplitude fit weighs
+        the amplitudes by it.
+
+    Examples
+    --------
+    >>> ts = np.arange(-5, 6) * 1e-3
+    >>> buf = [(float(s), float(1.0 - 50.0 * (s - 2e-4) ** 2), k) for k, s in enumerate(ts)]
+    >>> t_peak, x_peak, err = refine_extreme(buf, *buf[5], kind=1, h=1e-4, quantum=0.0)
+    >>> round(t_peak, 9), round(x_peak, 12)
+    (0.0002, 1.0)
+    """
+    n = len(buffer)
+    k = index - buffer[0][2]
+    if k < 0 or k >= n:
+        return t, x, 1.0
+    first = max(0, first_index - buffer[0][2])  # never across the start of the run (a reset)
+    width = min(REFINE_WIDTH * h, REFINE_FRACTION * 0.5 * swing)
+    if quantum > 0.0:  # an encoder: interpolate across more counts (its error is q, not the parabola's)
+        width = max(width, min(LATTICE_COUNTS * quantum, LATTICE_FRACTION * 0.5 * swing))
+    lo = k
+    while lo > first and kind * (x - buffer[lo - 1][1]) <= h:
+        lo -= 1
+    hi = k
+    while hi < n - 1 and kind * (x - buffer[hi + 1][1]) <= h:
+        hi += 1
+    lo, hi = min(lo, max(k - 1, first)), max(hi, min(k + 1, n - 1))
+    ts = np.array([buffer[i][0] for i in range(lo, hi + 1)]) - t
+    xs = np.array([buffer[i][1] for i in range(lo, hi + 1)])
+    equal = xs == x
+    if np.count_nonzero(equal) > 1 and np.unique(xs).size < 3:
+        # a plateau (a stick; an encoder count with too few counts below it to interpolate): its middle
+        return t + 0.5 * (ts[equal][0] + ts[equal][-1]), x, 1.0
+    if xs.size < 3 or k == lo or k == hi:
+        return t, x, 1.0  # one-sided (the start of the run): the sample itself
+    stage1 = _vertex(ts, xs, kind)
+    if stage1 is None:
+        return t, x, 1.0
+    t_peak, x_peak, curvature, error = stage1
+    if not _plausible_vertex(x_peak, x, h, curvature, ts):
+        return t, x, 1.0
+    if width > 0.0:
+        reach = math.sqrt(width / abs(curvature))
+        lo2, hi2 = k, k
+        while lo2 > first and buffer[lo2 - 1][0] - t >= t_peak - reach:
+            lo2 -= 1
+        while hi2 < n - 1 and buffer[hi2 + 1][0] - t <= t_peak + reach:
+            hi2 += 1
+        if hi2 - lo2 >= 2 and lo2 < k < hi2:
+            ts2 = np.array([buffer[i][0] for i in range(lo2, hi2 + 1)]) - t
+            xs2 = np.array([buffer[i][1] for i in range(lo2, hi2 + 1)])
+            second = _kinked_vertex(ts2, xs2, kind, t_peak) if ts2.size >= 6 else _vertex(ts2, xs2, kind)
+            if second is not None and _plausible_vertex(second[1], x, h, curvature, ts2):
+                t_peak, x_peak, error = second[0], second[1], second[-1]
+    return t + t_peak, x_peak, max(error, MIN_RELATIVE_ERROR)
+
+
+@dataclass(frozen=True)
+class RestWindow:
+    """A standstill's robust centre [rad], scale (MAD, as a standard deviation) [rad] and band half-width [rad]."""
+
+    centre: float
+    scale: float
+    band: float
+
+
+def rest_window(times: np.ndarray, window: np.ndarray, quantum: float, value_range: float) -> RestWindow | None:
+    """Whether a window of samples that spans less than the hysteresis is a standstill, and its band.
+
+    A slow last creep (a half-cycle smaller than the hysteresis) is no rest yet: the drift of a line fitted
+    to the window must stay within its own residual scatter (a creep is a line, not noise) and within one
+    encoder step.
+
+    Parameters
+    ----------
+    times, window : numpy.ndarray
+        The window's sample times [s] and angles [rad] (at least two samples).
+    quantum : float
+        The encoder step q-hat [rad]; 0 without a lattice.
+    value_range : float
+        max - min of the window [rad]: the band where most samples sit on one count (an encoder's flicker).
+
+    Returns
+    -------
+    RestWindow or None
+        None when the window drifts.
+
+    Examples
+    --------
+    >>> t = np.linspace(0.0, 0.05, 51)
+    >>> round(rest_window(t, 0.2 + 1e-6 * np.cos(7e3 * t), 0.0, 2e-6).centre, 6)
+    0.2
+    >>> rest_window(t, 0.2 + 1e-3 * t, 0.0, 5e-5) is None      # a creep
+    True
+    """
+    centre = float(np.median(window))
+    scale = 1.4826 * float(np.median(np.abs(window - centre)))
+    u = times - times.mean()
+    suu = float(u @ u)
+    slope = float(u @ (window - window.mean())) / suu if suu > 0.0 else 0.0
+    residual = window - window.mean() - slope * u
+    scatter = 1.4826 * float(np.median(np.abs(residual - np.median(residual))))
+    span = float(times[-1] - times[0])
+    if abs(slope) * span > max(4.0 * scatter * span / math.sqrt(suu) if suu > 0.0 else 0.0, 1.01 * quantum,
+                               FLOOR * max(1.0, abs(centre))):
+        return None
+    band = max(4.0 * scale, 1.01 * quantum, FLOOR * max(1.0, abs(centre)))
+    if scale == 0.0 and quantum > 0.0:  # most samples on one count (an encoder's flicker): the window's range
+        band = max(band, value_range)
+    return RestWindow(centre, scale, band)
