@@ -4,11 +4,9 @@ params files, run-time parameters without the ros2 CLI (``sdfric param``)."""
 from __future__ import annotations
 
 import os
-import signal
 import statistics
 import subprocess
 import sys
-import time
 
 import pytest
 

@@ -154,14 +154,20 @@ def bench_estimator(repeat: int) -> str:
                   f"{total['right']} / {total['undecided']} / {total['wrong']}; the 95 % intervals cover r in "
                   f"{100 * total['cover_r'] / fits:.1f} % and fC in {100 * total['cover_fc'] / fits:.1f} % of the "
                   f"{total['fits']} fits."]
-    lines += ["",
-              "Identification from torque and velocity (position noise 1e-5 rad, velocity noise 1e-2 rad/s, "
-              f"{SEEDS} seeds): relative error mean +- spread [%] and coverage of the 95 % intervals; beside the "
-              "velocity-only interval map (no intervals).",
-              "",
-              "| point | m [%] | b [%] | fC [%] | coverage m / b / fC | interval map: m [%] | b [%] | fC [%] |",
-              "|---|---|---|---|---|---|---|---|"]
-    truth = None
+    lines += _identification_table(data)
+    lines += ["", f"Wall time of this suite: {time.perf_counter() - t0:.0f} s."]
+    return "\n".join(lines)
+
+
+def _identification_table(data: dict) -> list[str]:
+    """m, b, fC identified from noisy torque and velocity at every point, beside the velocity-only interval map."""
+    lines = ["",
+             "Identification from torque and velocity (position noise 1e-5 rad, velocity noise 1e-2 rad/s, "
+             f"{SEEDS} seeds): relative error mean +- spread [%] and coverage of the 95 % intervals; beside the "
+             "velocity-only interval map (no intervals).",
+             "",
+             "| point | m [%] | b [%] | fC [%] | coverage m / b / fC | interval map: m [%] | b [%] | fC [%] |",
+             "|---|---|---|---|---|---|---|---|"]
     for point in POINTS:
         paper, p, run, t, x, v, u, _, _, _ = data[point]
         truth = (paper.disk.inertia, paper.disk.viscous_damping, paper.disk.coulomb_friction)
@@ -190,5 +196,4 @@ def bench_estimator(repeat: int) -> str:
         lines.append(f"| {point} | {fmt(ours, 0)} | {fmt(ours, 1)} | {fmt(ours, 2)} | "
                      f"{cover[0]}/{cover[1]}/{cover[2]} of {len(ours)} | {fmt(theirs, 0)} | {fmt(theirs, 1)} | "
                      f"{fmt(theirs, 2)} |")
-    lines += ["", f"Wall time of this suite: {time.perf_counter() - t0:.0f} s."]
-    return "\n".join(lines)
+    return lines

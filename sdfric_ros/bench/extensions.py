@@ -53,10 +53,8 @@ def _same_trajectory_error(run, disk: DiskParameters) -> tuple[float, float]:
     return worst, relative
 
 
-def bench_extensions(repeat: int, *, duration: float = 5.0, grid: int = 200, chart_duration: float = 3.0) -> str:
-    """Exact vs solve_ivp per extension; the simulated chart's batch work with all extensions vs without."""
-    config = load_config()
-    base = config.disk
+def _simulator_rows(base: DiskParameters, duration: float, repeat: int) -> list[tuple]:
+    """Per loop variant: samples integrated, reversals, max |x|, both times and the three deviations."""
     rows = []
     for name, fs, over in VARIANTS:
         disk = DiskParameters(base.inertia, base.viscous_damping, base.coulomb_friction, fs)
@@ -68,6 +66,13 @@ def bench_extensions(repeat: int, *, duration: float = 5.0, grid: int = 200, cha
         moving = (len(run.events) and int(run.events[-1].t / control.sample_period) + 2) or 1
         rows.append((name, min(moving, run.n_samples), run.n_reversals, float(np.max(np.abs(run.x))), t_exact, t_ode,
                      local, local_rel, float(np.max(np.abs(run.x - xs)))))
+    return rows
+
+
+def bench_extensions(repeat: int, *, duration: float = 5.0, grid: int = 200, chart_duration: float = 3.0) -> str:
+    """Exact vs solve_ivp per extension; the simulated chart's batch work with all extensions vs without."""
+    config = load_config()
+    rows = _simulator_rows(config.disk, duration, repeat)
     tau_hi, kp_hi = default_ranges(config)
     extended = config.with_overrides(**CHART_EXTENSIONS)
 

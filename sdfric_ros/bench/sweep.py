@@ -53,6 +53,34 @@ def _grid(config, n: int) -> tuple[np.ndarray, np.ndarray]:
     return np.meshgrid(tau, kp)
 
 
+def _scalar_seconds_per_interval(config) -> float:
+    """The scalar loop on 60 random cells of the 1000 x 1000 grid: seconds per sampling interval."""
+    d = config.disk
+    taus, kps = _grid(config, 1000)
+    cells = np.random.default_rng(1).choice(taus.size, 60, replace=False)
+    t0, scalar_steps = time.perf_counter(), 0
+    for c in cells.tolist():
+        scalar_steps += simulate(d, ControlParameters(float(taus.flat[c]), float(kps.flat[c])), config.initial,
+                                 3.0).n_samples
+    return (time.perf_counter() - t0) / scalar_steps
+
+
+def _extension_times(config, repeat: int) -> tuple[float, float]:
+    """The 200 x 200 chart grid with all four extensions: compiled (1 thread) and numpy seconds."""
+    d = config.disk
+    taus, kps = _grid(config, 200)
+    loop = dict(static_friction=1.3 * d.coulomb_friction, kd=2e-5, input_delay=taus * 0.5,
+                position_quantum=2 * np.pi / 4096)
+
+    def ext(kernel: str):
+        extra = {"threads": 1} if kernel == "compiled" else {}
+        return simulate_batch(d.inertia, d.viscous_damping, d.coulomb_friction, taus, kps, config.initial.position,
+                              duration=3.0, kernel=kernel, **extra, **loop)
+    te1, _ = best_time(lambda: ext("compiled"), repeat)
+    ten, _ = best_time(lambda: ext("numpy"), 1)
+    return te1, ten
+
+
 def _kernels(config, repeat: int) -> list[str]:
     d = config.disk
     with tempfile.TemporaryDirectory() as cache:
@@ -75,25 +103,8 @@ def _kernels(config, repeat: int) -> list[str]:
         rows.append(f"| {n} x {n} x 3 s, {steps:,} intervals | {tn:.2f} ({tn / steps * 1e9:.0f} ns) | "
                     f"{t1:.2f} ({t1 / steps * 1e9:.1f} ns), **{tn / t1:.1f}x** | "
                     f"{tk:.2f} ({tk / steps * 1e9:.1f} ns), **{tn / tk:.1f}x** |")
-    # the scalar loop on random cells of the 1000 x 1000 grid, extrapolated by intervals
-    taus, kps = _grid(config, 1000)
-    cells = np.random.default_rng(1).choice(taus.size, 60, replace=False)
-    t0, scalar_steps = time.perf_counter(), 0
-    for c in cells.tolist():
-        scalar_steps += simulate(d, ControlParameters(float(taus.flat[c]), float(kps.flat[c])), config.initial,
-                                 3.0).n_samples
-    scalar_rate = (time.perf_counter() - t0) / scalar_steps
-    # the 200 x 200 chart with all four extensions vs none, both kernels
-    taus, kps = _grid(config, 200)
-    loop = dict(static_friction=1.3 * d.coulomb_friction, kd=2e-5, input_delay=taus * 0.5,
-                position_quantum=2 * np.pi / 4096)
-
-    def ext(kernel: str):
-        extra = {"threads": 1} if kernel == "compiled" else {}
-        return simulate_batch(d.inertia, d.viscous_damping, d.coulomb_friction, taus, kps, config.initial.position,
-                              duration=3.0, kernel=kernel, **extra, **loop)
-    te1, _ = best_time(lambda: ext("compiled"), repeat)
-    ten, _ = best_time(lambda: ext("numpy"), 1)
+    scalar_rate = _scalar_seconds_per_interval(config)
+    te1, ten = _extension_times(config, repeat)
     t1_200, _, tn_200, _ = rates[200]
     t1_1000, tk_1000, tn_1000, steps_1000 = rates[1000]
     return [

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from sdfric_ros.bags.analysis import THEORY_INPUTS, BagAnalysis, analyze_bag
 from sdfric_ros.cli.common import print_json, real
+from sdfric_ros.core.contracts import TABLE1_VELOCITY_AMPLITUDE
 from sdfric_ros.core.formatting import format_value
 
 __all__ = ["register", "format_report"]
@@ -53,6 +54,13 @@ def format_report(a: BagAnalysis) -> str:
                          f"envelope {run['envelope']}, r = {_f(run['r'])}, fC = {_f(run['fc_identified'], 'N m')}, "
                          f"t_rest = {_f(run['t_rest'], 's')}, theory {run['theory_envelope']}, agrees "
                          f"{ {True: 'yes', False: 'NO', None: 'undecided'}[run['agrees']] }, ended by {run['end']}")
+    lines += _theory_lines(a) + _model_lines(d)
+    return "\n".join(lines)
+
+
+def _theory_lines(a: BagAnalysis) -> list[str]:
+    """The theory of the run's disk and whether the data agree with it."""
+    lines: list[str] = []
     if a.theory is None:
         lines.append(f"theory: not computed (needs {', '.join(THEORY_INPUTS)} from the bag's /diagnostics or "
                      "--config)")
@@ -67,6 +75,12 @@ def format_report(a: BagAnalysis) -> str:
         verdict = {True: "yes", False: "NO", None: "undecided (too few cycles, at rest, or q's 95 % interval spans a "
                                                    "class limit)"}[a.agrees]
         lines.append(f"agrees with theory: {verdict}")
+    return lines
+
+
+def _model_lines(d: dict) -> list[str]:
+    """The identified disk and the margins."""
+    lines: list[str] = []
     ident = d["identified"]
     if ident is not None:
         if ident["inertia"] is None:
@@ -83,7 +97,7 @@ def format_report(a: BagAnalysis) -> str:
                      f"{_f(m['kp_over_kp_cr'])}, describing function stable {_f(m['df_stable'])}, largest safe kp "
                      f"{_f(m['kp_safe'], 'N m/rad')}, largest safe tau {_f(m['tau_safe'], 's')}, predicted envelope "
                      f"{m['envelope']}")
-    return "\n".join(lines)
+    return lines
 
 
 def _ci(iv: list[float] | None) -> str:
@@ -116,7 +130,8 @@ def _chart(a: BagAnalysis, path: str) -> None:
     else:
         raise UsageError("--chart needs the disk: --identify with torque and velocity in the bag, or inertia, "
                          "viscous_damping, coulomb_friction from the bag's /diagnostics or --config")
-    v_amp = p.get("velocity_amplitude") if isinstance(p.get("velocity_amplitude"), float) else 32.4593
+    v_amp = p.get("velocity_amplitude")
+    v_amp = v_amp if isinstance(v_amp, float) else TABLE1_VELOCITY_AMPLITUDE
 
     def config(d: DiskParameters) -> Config:
         return Config(d, InitialState(a.setpoint + abs(first), 0.0), {"run": Point("run", float(tau), float(kp))},

@@ -51,17 +51,56 @@ def main(argv: Sequence[str] | None = None) -> int:
     return run("sdfric_echo", lambda a: _echo_node(objects), [a for a in args if a != "--objects"])
 
 
+class _Ping:
+    """The ping side: sends ping k, and from the pong's callback the next one, until ``n`` came back."""
+
+    def __init__(self, context, n: int, objects: bool) -> None:
+        import rclpy
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64MultiArray
+
+        from sdfric_ros.bags.cdr import decode_float64_array, joint_state_encoder
+        from sdfric_ros.ros.runtime import RELIABLE
+        self.n, self.objects, self.count = n, objects, 0
+        self.warm = False  # a warm-up round trip came back (warm-up pings carry -1 and are ignored after)
+        self._message, self._decode = JointState, decode_float64_array
+        self.node = rclpy.create_node("sdfric_ping", context=context)
+        self.pub = self.node.create_publisher(JointState, PING, RELIABLE)
+        self._encode = joint_state_encoder(("disk_joint",), nanoseconds=True)
+        self.node.create_subscription(Float64MultiArray, PONG, self._on_pong, RELIABLE, raw=not objects)
+
+    def send(self, k: int) -> None:
+        if self.objects:
+            msg = self._message(name=["disk_joint"], position=[float(k)], velocity=[0.0], effort=[0.0])
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(k, 1_000_000_000)
+            self.pub.publish(msg)
+        else:
+            self.pub.publish(self._encode(k, (float(k),), (0.0,), (0.0,)))
+
+    def send_warm_up(self) -> None:
+        if self.objects:
+            self.pub.publish(self._message(name=["disk_joint"], position=[-1.0]))
+        else:
+            self.send(-1)
+
+    def _on_pong(self, data) -> None:
+        value = data.data[0] if self.objects else self._decode(data)[0]
+        if value < 0.0:  # a warm-up round trip
+            self.warm = True
+            return
+        self.count += 1
+        if self.count < self.n:
+            self.send(self.count)
+
+
 def ping_pong(n: int, *, in_process: bool = False, objects: bool = False, log_dir: str | Path,
               timeout: float = 120.0) -> float:
     """Round trips per second: ping (JointState) -> echo -> pong (Float64MultiArray) -> the next ping."""
     import rclpy
     from rclpy.signals import SignalHandlerOptions
-    from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64MultiArray
 
-    from sdfric_ros.bags.cdr import decode_float64_array, joint_state_encoder
     from sdfric_ros.ros import harness
-    from sdfric_ros.ros.runtime import RELIABLE, make_executor
+    from sdfric_ros.ros.runtime import make_executor
     with harness.allocate_domain() as domain:
         proc = None
         context = rclpy.Context()
@@ -74,44 +113,22 @@ def ping_pong(n: int, *, in_process: bool = False, objects: bool = False, log_di
             else:
                 argv = [sys.executable, "-m", "sdfric_ros.ros.echo", *(["--objects"] if objects else [])]
                 proc = harness.start("echo", argv, harness.ros_env(domain.id), Path(log_dir))
-            ping = rclpy.create_node("sdfric_ping", context=context)
-            nodes.append(ping)
-            pub = ping.create_publisher(JointState, PING, RELIABLE)
-            encode = joint_state_encoder(("disk_joint",), nanoseconds=True)
-            count = [0]
-            warm = [False]  # a warm-up round trip came back (warm-up pings carry -1 and are ignored after)
-
-            def send(k: int) -> None:
-                if objects:
-                    msg = JointState(name=["disk_joint"], position=[float(k)], velocity=[0.0], effort=[0.0])
-                    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(k, 1_000_000_000)
-                    pub.publish(msg)
-                else:
-                    pub.publish(encode(k, (float(k),), (0.0,), (0.0,)))
-
-            def on_pong(data) -> None:
-                value = data.data[0] if objects else decode_float64_array(data)[0]
-                if value < 0.0:  # a warm-up round trip
-                    warm[0] = True
-                    return
-                count[0] += 1
-                if count[0] < n:
-                    send(count[0])
-            ping.create_subscription(Float64MultiArray, PONG, on_pong, RELIABLE, raw=not objects)
+            ping = _Ping(context, n, objects)
+            nodes.append(ping.node)
             for node in nodes:
                 executor.add_node(node)
             deadline = time.monotonic() + timeout
-            while not warm[0]:  # until both directions are matched and one message went round
+            while not ping.warm:  # until both directions are matched and one message went round
                 if time.monotonic() > deadline or (proc is not None and proc.popen.poll() is not None):
                     raise RuntimeError("the echo did not answer: " + (proc.output()[-300:] if proc else ""))
-                if pub.get_subscription_count():
-                    send(-1) if not objects else pub.publish(JointState(name=["disk_joint"], position=[-1.0]))
+                if ping.pub.get_subscription_count():
+                    ping.send_warm_up()
                 executor.spin_once(timeout_sec=0.05)
             t0 = time.perf_counter()
-            send(0)
-            while count[0] < n:
+            ping.send(0)
+            while ping.count < n:
                 if time.monotonic() > deadline:
-                    raise RuntimeError(f"ping-pong lost after {count[0]} round trips")
+                    raise RuntimeError(f"ping-pong lost after {ping.count} round trips")
                 executor.spin_once(timeout_sec=0.05)
             return n / (time.perf_counter() - t0)
         finally:
