@@ -14,6 +14,7 @@ import pytest
 
 from sdfric_ros.ros import harness
 from sdfric_ros.core.config import load_config
+from sdfric_ros.core.envelope import estimate_envelope
 from sdfric_ros.ros.logic import PlantModel, stamp_ns
 from sdfric_ros.core.simulator import simulate
 
@@ -74,10 +75,19 @@ def test_lockstep_is_exact_under_cpu_load(tmp_path):
 
 
 def test_composed_process_is_the_same_loop_exactly(tmp_path):
-    """The three nodes in one process (``composed``) give the same samples, commands and verdict (point C)."""
+    """The three nodes in one process (``composed``) give the same samples, commands and verdict (point C).
+
+    Its monitor takes the plant's states in process (batched, no subscription): its estimate is the offline
+    estimator's over the states every other reader received, to the last digit of the status."""
     run = harness.run_loop([CONFIG / "point_C.yaml"], 1.2, log_dir=tmp_path, composed=True)
     _lockstep_check(run, "C", 1.2, processes=("composed",))
-    assert run.monitor["agree"] is True
+    mon = run.monitor
+    assert mon["agree"] is True
+    s = run.samples
+    offline = estimate_envelope((np.asarray(s.stamps) - s.stamps[0]) * 1e-9, np.asarray(s.x))
+    assert mon["envelope"] == offline.envelope and mon["n_amplitudes"] == len(offline.amplitudes) >= 3
+    assert mon["r"] == pytest.approx(offline.r, rel=1e-9) and mon["c"] == pytest.approx(offline.c, rel=1e-9)
+    assert mon["joint_state_readers"] == 0  # no /joint_states subscription of its own
     assert run.status["plant: disk_joint"]["node"] == "/plant"
     assert {k.split(":")[0] for k in run.status} >= {"plant", "controller", "monitor"}
     pids = {v["pid"] for k, v in run.status.items() if k.split(":")[0] in ("plant", "controller", "monitor")}

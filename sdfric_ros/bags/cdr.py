@@ -21,6 +21,7 @@ True
 from __future__ import annotations
 
 import math
+import operator
 import struct
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Callable, NamedTuple, Sequence
@@ -310,7 +311,7 @@ velocity=None, effort=0.25)
         self._names: bytes | None = None  # the last names block, its joint index and name count
         self._index = -1
         self._n_names = 0
-        self._layout: tuple | None = None  # (length, frame length, names start, offsets...) of the last message
+        self._fast: _FastLayout | None = None  # the layout of the last message
 
     def read(self, d: bytes | memoryview) -> JointReading:
         """The joint in one message; ValueError if the bytes are not a JointState.
@@ -333,25 +334,19 @@ velocity=None, effort=0.25)
         ValueError
             The bytes are not a CDR JointState (too short, bad header, sizes beyond the message).
         """
-        e = _endianness(d)
-        u32 = _U32[e]
+        fast = self._fast
         try:
+            if fast is not None and len(d) == fast.length and d[0] == 0 and d[1] == fast.byte1:
+                v = fast.unpack(d)
+                if fast.checked(v) == fast.expect and d[fast.names_start:fast.names_end] == self._names:
+                    return JointReading(v[0] * 1_000_000_000 + v[1], self._n_names, self._index, *fast.counts,
+                                        *fast.values(v))
+            e = _endianness(d)
+            u32 = _U32[e]
             sec, nsec = _STAMP[e].unpack_from(d, 4)
-            frame = u32.unpack_from(d, 12)[0]
-            layout = self._layout
-            if layout is not None and layout[0] == len(d) and layout[1] == frame and layout[2] == e:
-                o, cached = layout[3], self._names
-                _, _, _, _, n_p, n_v, n_e, at_p, at_v, at_e, c_p, c_v, c_e = layout
-                if d[o:o + len(cached)] == cached and u32.unpack_from(d, c_p)[0] == n_p and \
-                        u32.unpack_from(d, c_v)[0] == n_v and u32.unpack_from(d, c_e)[0] == n_e:
-                    f64 = _F64[e].unpack_from
-                    return JointReading(sec * 1_000_000_000 + nsec, self._n_names, self._index, n_p, n_v, n_e,
-                                        f64(d, at_p)[0] if at_p >= 0 else None,
-                                        f64(d, at_v)[0] if at_v >= 0 else None,
-                                        f64(d, at_e)[0] if at_e >= 0 else None)
-            return self._parse(d, e, u32, sec, nsec, frame)
+            return self._parse(d, e, u32, sec, nsec, u32.unpack_from(d, 12)[0])
         except (struct.error, IndexError) as exc:
-            self._names = self._layout = None
+            self._names = self._fast = None
             raise ValueError(f"malformed JointState: {exc}") from None
 
     def _parse(self, d, e: str, u32: struct.Struct, sec: int, nsec: int, frame: int) -> JointReading:
@@ -375,8 +370,47 @@ velocity=None, effort=0.25)
             values.append(_F64[e].unpack_from(d, at)[0] if at >= 0 else None)
             counts.append(k)
             o += 8 * k
-        self._layout = (len(d), frame, e, names_start, *counts, *offsets, *count_at)
+        self._fast = _FastLayout(len(d), d[1], e, frame, names_start, end, counts, offsets, count_at)
         return JointReading(sec * 1_000_000_000 + nsec, n_names, index, *counts, *values)
+
+
+class _FastLayout:
+    """One message layout read with a single ``unpack_from``: the stamp, the frame length, the three array
+    lengths and the joint's values at their offsets (the steady state of a driver publishing one joint set).
+    A message of the same length, endianness, frame length, array lengths and names block has this layout."""
+
+    def __init__(self, length: int, byte1: int, e: str, frame: int, names_start: int, names_end: int,
+                 counts: list[int], offsets: list[int], count_at: list[int]) -> None:
+        self.length, self.byte1, self.names_start, self.names_end = length, byte1, names_start, names_end
+        self.counts = tuple(counts)
+        fields = [(4, "i"), (8, "I"), (12, "I")]
+        checked, values = [2], []
+        for k in range(3):
+            checked.append(len(fields))
+            fields.append((count_at[k], "I"))
+            if offsets[k] >= 0:
+                values.append(len(fields))
+                fields.append((offsets[k], "d"))
+            else:
+                values.append(None)
+        fmt, pos = e, 0
+        for offset, code in fields:  # increasing offsets: pad bytes between them
+            fmt += (f"{offset - pos}x" if offset > pos else "") + code
+            pos = offset + struct.calcsize("<" + code)
+        self.unpack = struct.Struct(fmt).unpack_from
+        self.checked = operator.itemgetter(*checked)
+        self.expect = (frame, *counts)
+        at = [k for k in values if k is not None]
+        picked = operator.itemgetter(*at) if at else (lambda v: ())
+        if len(at) == 1:
+            one = picked
+            picked = lambda v: (one(v),)  # noqa: E731 -- itemgetter of one index gives the item, not a tuple
+        order = [None if k is None else at.index(k) for k in values]
+
+        def pick(v: tuple) -> tuple:
+            got = picked(v)
+            return tuple(None if i is None else got[i] for i in order)
+        self.values = picked if None not in values else pick
 
 
 def joint_series(messages: Sequence[tuple[int, bytes]], joint: str) -> JointSeries:

@@ -52,16 +52,26 @@ from sdfric_ros.ros.params import MONITOR
 from sdfric_ros.ros.recorder import BagRecorder
 from sdfric_ros.ros.runtime import RELIABLE, RELIABLE_ALL, run
 
-__all__ = ["MonitorNode", "MAX_THEORY_DELAY", "main"]
+__all__ = ["MonitorNode", "MAX_THEORY_DELAY", "STATE_BATCH", "STATE_FLUSH_PERIOD", "main"]
 
 #: A measured delay beyond this many sample periods is not used by the theory.
 MAX_THEORY_DELAY = 10
+#: In-process states (``composed``) are estimated in batches of this many ...
+STATE_BATCH = 256
+#: ... and at least this often [s] (steady clock), and before every status.
+STATE_FLUSH_PERIOD = 0.05
 
 
 class MonitorNode(ParameterizedNode):
-    """Envelope estimation and theory for one joint."""
+    """Envelope estimation and theory for one joint.
 
-    def __init__(self) -> None:
+    ``in_process_states``: the states come from a plant in this process (:meth:`take_state`, the
+    ``composed`` executable) instead of a ``/joint_states`` subscription -- the same bytes in the same order,
+    estimated in batches of :data:`STATE_BATCH` (at least every :data:`STATE_FLUSH_PERIOD` s and before
+    every status), which costs the loop a third of what one more reader and a callback per sample do.
+    """
+
+    def __init__(self, *, in_process_states: bool = False) -> None:
         super().__init__("monitor", MONITOR)
         self.apply_sim_time()
         self.joint = self.p("joint_name")
@@ -80,12 +90,17 @@ class MonitorNode(ParameterizedNode):
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE)
         if self.controller_node or self.plant_node:  # the theory follows the controller's gains, the plant's delay
             self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, RELIABLE)
-        self.create_subscription(JointState, "/joint_states", self._on_state, RELIABLE_ALL, raw=True)
+        self._queued: list[bytes] | None = [] if in_process_states else None
+        if in_process_states:
+            self.create_timer(STATE_FLUSH_PERIOD, self.flush_states, clock=self.steady)
+        else:
+            self.create_subscription(JointState, "/joint_states", self._on_state, RELIABLE_ALL, raw=True)
         # the applied torque comes with each state (JointState effort: the plant's, ros2_control's); only for a
         # driver without it does the monitor listen to the commands
         self._commands = None
         self.recorder = BagRecorder.from_parameters(self)  # None unless record:=true
-        self.joint_state_readers = 1 + int(self.recorder is not None and self.recorder.subscribed("/joint_states"))
+        self.joint_state_readers = int(not in_process_states) + int(self.recorder is not None
+                                                                     and self.recorder.subscribed("/joint_states"))
         self.create_timer(self.p("diagnostic_period"), self._publish_diagnostics, clock=self.steady)
         th = self.logic.theory
         self.get_logger().info(f"monitor for '{self.joint}' ({self.mode} mode); theory: "
@@ -174,6 +189,21 @@ class MonitorNode(ParameterizedNode):
             self.logic.estimator.setpoint = self.logic.control.setpoint
             self.logic.new_run()
 
+    def take_state(self, data: bytes) -> None:
+        """A serialized JointState from a plant in this process (``in_process_states``), estimated in batches."""
+        queued = self._queued
+        queued.append(data)
+        if len(queued) >= STATE_BATCH:
+            self.flush_states()
+
+    def flush_states(self) -> None:
+        """Estimate the in-process states queued so far (in order)."""
+        queued = self._queued
+        if queued:
+            self._queued = []
+            for data in queued:
+                self._on_state(data)
+
     def _on_state(self, data: bytes) -> None:
         reading = self.joint_reading(data, self._reader, self.drops)
         if reading is None:
@@ -194,6 +224,8 @@ class MonitorNode(ParameterizedNode):
         self.logic.command(u)
 
     def _publish_diagnostics(self) -> DiagnosticArray:
+        if self._queued:
+            self.flush_states()
         values, agree = self.logic.report()
         env = values["envelope"]
         th = values["theory_envelope"] or "pending (being simulated)"

@@ -54,6 +54,7 @@ from __future__ import annotations
 
 import sys
 import time
+from typing import Callable
 
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray
@@ -101,6 +102,7 @@ class PlantNode(ParameterizedNode):
         self.sub_cmd = self.create_subscription(Float64MultiArray, "/effort_controller/commands", self._on_command,
                                                 RELIABLE, raw=True)
         self._encode = joint_state_encoder((self.joint,), nanoseconds=True)  # the same bytes as rclpy's
+        self._state_listeners: list[Callable[[bytes], None]] = []
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.mode: Lockstep | Realtime = Lockstep(self) if self.p("time_mode") == "sim" else Realtime(self)
         self.create_timer(self.p("diagnostic_period"), self._publish_diagnostics, clock=self.steady)
@@ -125,9 +127,15 @@ class PlantNode(ParameterizedNode):
         if m.guard is not None and not self._guard_logged:
             self._guard_logged = True
             self.get_logger().error(f"divergence guard: {m.guard}: torque off until ~/reset")
-        self.pub_state.publish(self._encode(stamp_ns, (m.reading(),), (m.v,),
-                                            (0.0 if self.timed_out else m.applied,)))
+        data = self._encode(stamp_ns, (m.reading(),), (m.v,), (0.0 if self.timed_out else m.applied,))
+        self.pub_state.publish(data)
+        for listener in self._state_listeners:
+            listener(data)
         self.mode.last_publish = time.monotonic_ns()
+
+    def add_state_listener(self, listener: Callable[[bytes], None]) -> None:
+        """Also hand every published state (its serialized bytes) to ``listener``: a node in this process."""
+        self._state_listeners.append(listener)
 
     def idle_seconds(self) -> float:
         """Wall (steady) time since the last command."""
