@@ -11,8 +11,8 @@ import yaml
 
 from sdfric_ros.core.config import load_config
 from sdfric_ros.core.envelope import estimate_envelope
-from sdfric_ros.ros.logic import (ControllerLogic, DropCounter, Dropped, MonitorLogic, PeriodStats, PlantModel,
-                             check_command, pick_joint, stamp_ns, theory)
+from sdfric_ros.ros.logic import (ControllerLogic, DelayStats, DropCounter, Dropped, MonitorLogic, PeriodStats,
+                             PlantModel, check_command, pick_joint, stamp_ns, theory)
 from sdfric_ros.ros.params import CONTROLLER, MONITOR, PLANT, SPECS, validate
 from sdfric_ros.core.parameters import ControlParameters, DiskParameters, InitialState
 from sdfric_ros.core.simulator import simulate
@@ -111,6 +111,18 @@ def test_period_stats():
     summary = s.summary()
     assert s.late == 1 and s.missed == 2
     assert summary["period_max"] == pytest.approx(3e-3) and summary["period_mean"] == pytest.approx(1.5e-3)
+
+
+def test_delay_stats_median_is_the_typical_delay_despite_a_stall():
+    """One command held back 0.3 s among 300 of about 1 ms (a controller stall under load, as measured)."""
+    s = DelayStats()
+    for k in range(300):
+        s.add(1e-3 + 1e-5 * (k % 7))
+    s.add(0.3)
+    summary = s.summary()
+    assert summary["delay_median"] == pytest.approx(1.03e-3, abs=1e-5)
+    assert summary["delay_mean"] > 1.9e-3 and summary["delay_max"] == 0.3 and s.count == 301
+    assert DelayStats().summary() == dict.fromkeys(("delay_mean", "delay_median", "delay_p99", "delay_max"))
 
 
 @pytest.mark.parametrize("point, expected", [("A", "concave"), ("D", "linear"), ("F", "convex"), ("B", "growing")])

@@ -331,10 +331,14 @@ class DelayStats:
         self.count += 1
 
     def summary(self) -> dict[str, float | None]:
+        """Mean, median, p99 and max [s]; the median is the typical delay, robust to a rare stall (one command
+        held back 300 ms moves the mean of a few hundred by a millisecond, the median not at all)."""
         if not self.delays:
-            return {"delay_mean": None, "delay_p99": None, "delay_max": None}
+            return {"delay_mean": None, "delay_median": None, "delay_p99": None, "delay_max": None}
         a = np.fromiter(self.delays, dtype=float)
-        return {"delay_mean": float(a.mean()), "delay_p99": float(np.percentile(a, 99)), "delay_max": float(a.max())}
+        median, p99 = np.percentile(a, [50, 99])
+        return {"delay_mean": float(a.mean()), "delay_median": float(median), "delay_p99": float(p99),
+                "delay_max": float(a.max())}
 
 
 # the monitor's logic lives in its own module; re-exported here for the nodes and tests that import it from here

@@ -18,7 +18,8 @@ new run.  The theory follows the controller named by ``controller_node`` (its
 kp, kd, setpoint and sample_period, read from its diagnostics); the monitor's own
 values are the fallback (a real driver with another controller).  The disk's static friction, the input
 delay and the encoder quantum are the monitor's parameters (the same params file as the plant's); in
-realtime mode the theory uses the loop delay the plant measured (``plant_node``'s ``delay_mean``) and says
+realtime mode the theory uses the loop delay the plant measured (``plant_node``'s ``delay_median``, robust to
+a rare stall; ``delay_mean`` from a plant without it) and says
 so (``theory_delay``, ``theory_delay_source``).  The
 estimator is the one of ``sdfric analyze`` (runs, noise and encoder step,
 rest, 95 % intervals; :mod:`sdfric_ros.core.envelope`), with the identification
@@ -140,7 +141,9 @@ class MonitorNode(ParameterizedNode):
             values = {kv.key: kv.value for kv in st.values}
             node = values.get("node")
             if node and node == self.plant_node:
-                self._on_plant_delay(from_text(values.get("delay_mean", ""), tolerant=True))
+                # the typical delay (a rare stall would pull the mean up); a plant without a median: its mean
+                typical = values.get("delay_median", values.get("delay_mean", ""))
+                self._on_plant_delay(from_text(typical, tolerant=True))
             if not node or node != self.controller_node:
                 continue
             found = {}
