@@ -74,6 +74,7 @@ class MonitorNode(ParameterizedNode):
 
     def __init__(self, *, in_process_states: bool = False) -> None:
         super().__init__("monitor", MONITOR)
+        self._queued: list[bytes] | None = [] if in_process_states else None  # in-process states not yet estimated
         self.apply_sim_time()
         self.joint = self.p("joint_name")
         self._reader = JointReader(self.joint)
@@ -91,7 +92,6 @@ class MonitorNode(ParameterizedNode):
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE)
         if self.controller_node or self.plant_node:  # the theory follows the controller's gains, the plant's delay
             self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, RELIABLE)
-        self._queued: list[bytes] | None = [] if in_process_states else None
         if in_process_states:
             self.create_timer(STATE_FLUSH_PERIOD, self.flush_states, clock=self.steady)
         else:
@@ -182,6 +182,8 @@ class MonitorNode(ParameterizedNode):
             self._on_parameters([])
 
     def _on_parameters(self, params: list) -> None:
+        if self._queued:  # the in-process states before the change belong to the run before it
+            self.flush_states()
         old_setpoint = self.logic.control.setpoint
         try:
             self.logic.set_parameters(*self._theory_inputs())

@@ -42,8 +42,8 @@ The drive's side of the loop (docs/design.md, "Beyond the paper"): a command act
 its sample (sim mode: exactly at t_j + d, the simulator's pipeline; realtime: d after it arrived); the
 disk sticks while |u| <= ``static_friction``; the published position is the encoder's (``position_quantum``,
 ``position_noise``, ``noise_seed``); a realtime command's ``sample_stamp_ns`` gives the loop's measured delay
-(``delay_mean``, ``delay_median``, ``delay_p99``, ``delay_max``); beyond ``position_limit``/``velocity_limit`` the divergence
-guard turns the torque off (ERROR) until ``~/reset``.
+(``delay_mean``, ``delay_median``, ``delay_p99``, ``delay_max``); beyond ``position_limit``/``velocity_limit``
+the divergence guard turns the torque off (ERROR) until ``~/reset``.
 
 The two modes are two small classes (:class:`Lockstep`, :class:`Realtime`)
 behind one node: the node owns the model, the topics and the diagnostics; the
