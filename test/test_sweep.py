@@ -272,17 +272,13 @@ def test_a_worker_killed_mid_sweep_loses_nothing(tmp_path):
 
 def test_an_interrupted_sweep_resumes_and_ends_equal_to_an_uninterrupted_one(tmp_path):
     spec_path = _write(tmp_path, LONG)
+    store = tmp_path / "resumed.zarr"
+    command = [str(BIN / "sdfric"), "sweep", str(spec_path), "--workers", "2", "--out", str(store)]
+    first = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     total = plan_blocks(load_spec(spec_path)).n_blocks
-    for attempt in range(3):  # a starved test process may see the first blocks only once the sweep is done
-        store = tmp_path / f"resumed{attempt}.zarr"
-        command = [str(BIN / "sdfric"), "sweep", str(spec_path), "--workers", "2", "--out", str(store)]
-        first = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        _wait(lambda: _finished_chunks(store) >= 2, 120, "the first finished blocks", [first])
-        first.send_signal(signal.SIGINT)
-        at_signal = _finished_chunks(store)
-        out, err = first.communicate(timeout=60)
-        if at_signal < total:
-            break  # the signal came while blocks were left (one after the last block is no test of an interruption)
+    _wait(lambda: _finished_chunks(store) >= 2, 120, "the first finished blocks", [first])
+    first.send_signal(signal.SIGINT)
+    out, err = first.communicate(timeout=60)
     assert first.returncode == 130, (out, err)
     assert "interrupted" in err and "Traceback" not in err and err.count("\n") == 1
     done = _finished_chunks(store)

@@ -400,17 +400,10 @@ class _FastLayout:
         self.unpack = struct.Struct(fmt).unpack_from
         self.checked = operator.itemgetter(*checked)
         self.expect = (frame, *counts)
-        at = [k for k in values if k is not None]
-        picked = operator.itemgetter(*at) if at else (lambda v: ())
-        if len(at) == 1:
-            one = picked
-            picked = lambda v: (one(v),)  # noqa: E731 -- itemgetter of one index gives the item, not a tuple
-        order = [None if k is None else at.index(k) for k in values]
-
-        def pick(v: tuple) -> tuple:
-            got = picked(v)
-            return tuple(None if i is None else got[i] for i in order)
-        self.values = picked if None not in values else pick
+        if None not in values:  # the joint in all three arrays: one itemgetter
+            self.values = operator.itemgetter(*values)
+        else:
+            self.values = lambda v: tuple(None if i is None else v[i] for i in values)  # noqa: E731
 
 
 def joint_series(messages: Sequence[tuple[int, bytes]], joint: str) -> JointSeries:

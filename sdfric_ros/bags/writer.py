@@ -308,11 +308,7 @@ class BagWriter:
             self._queue.put(_Control.STOP)
         self._thread.join(timeout)
         if not self._thread.is_alive() and self.error is None:  # written by another thread while this one closed
-            while True:
-                try:
-                    item = self._queue.get_nowait()
-                except queue.Empty:
-                    break
+            for item in self._queued_items():
                 if isinstance(item, _Message):
                     self.dropped += 1
                     self._cached -= len(item.data)
@@ -363,13 +359,17 @@ class BagWriter:
         elif isinstance(item, _NewTopic):
             self._files.add_topic(item.channel, item.definition)
 
-    def _drain(self) -> None:
-        """Write what was queued before close()."""
+    def _queued_items(self):
+        """Take what is in the queue now, without waiting."""
         while True:
             try:
-                item = self._queue.get_nowait()
+                yield self._queue.get_nowait()
             except queue.Empty:
                 return
+
+    def _drain(self) -> None:
+        """Write what was queued before close()."""
+        for item in self._queued_items():
             if not isinstance(item, _Control):
                 self._handle(item)
 

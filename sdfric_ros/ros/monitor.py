@@ -182,8 +182,7 @@ class MonitorNode(ParameterizedNode):
             self._on_parameters([])
 
     def _on_parameters(self, params: list) -> None:
-        if self._queued:  # the in-process states before the change belong to the run before it
-            self.flush_states()
+        self.flush_states()  # in-process states from before the change belong to the run before it
         old_setpoint = self.logic.control.setpoint
         try:
             self.logic.set_parameters(*self._theory_inputs())
@@ -229,8 +228,7 @@ class MonitorNode(ParameterizedNode):
         self.logic.command(u)
 
     def _publish_diagnostics(self) -> DiagnosticArray:
-        if self._queued:
-            self.flush_states()
+        self.flush_states()
         values, agree = self.logic.report()
         env = values["envelope"]
         th = values["theory_envelope"] or "pending (being simulated)"
