@@ -39,14 +39,13 @@ def test_sigint_and_sigterm_stop_every_node_within_a_second_under_load(tmp_path)
 
 
 def _check_stops(stops) -> None:
-    """Every stop clean with status 0; typically well within a second, and none slower than 2 s.
+    """Every stop within 1 s, clean, with status 0 (issue 9); the median well under it.
 
-    Traced under this load, a monitor's own shutdown (signal to ``os._exit``) took at most 71 ms in 20 stops,
-    the process was gone up to 0.45 s later (the kernel's teardown), and untraced stops took up to 1.34 s; so a
-    single stop is allowed 2 s (an ignored signal or a hang still fails) and the median must stay under 0.5 s.
+    Measured through a pidfd (the exit itself, not a polling sleep): under this load the stops took 20-180 ms,
+    also with two more busy processes outside the test (``sdfric bench signals`` runs 120 of them).
     """
     for s in stops:
-        assert s.seconds < 2.0, (s.node, s.signal, s.time_mode, s.seconds)
+        assert s.seconds < 1.0, (s.node, s.signal, s.time_mode, s.seconds)
         assert s.returncode == 0, (s.node, s.signal, s.log[-1000:])
         assert s.clean, (s.node, s.signal, s.log[-1000:])
     assert statistics.median(s.seconds for s in stops) < 0.5, sorted(round(s.seconds, 3) for s in stops)

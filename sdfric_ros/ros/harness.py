@@ -14,6 +14,7 @@ from __future__ import annotations
 import fcntl
 import os
 import random
+import select
 import signal
 import subprocess
 import sys
@@ -103,17 +104,35 @@ class Proc:
             return ""
 
     def terminate(self, sig: int = signal.SIGTERM, timeout: float = 5.0) -> float:
-        """Send ``sig``; return the seconds until the process exited (kill after ``timeout``)."""
+        """Send ``sig``; return the seconds until the process exited (kill after ``timeout``).
+
+        The exit is seen through a pidfd the moment it happens (``Popen.wait`` polls with sleeps that grow to
+        50 ms, which would round every stop up to the next of 64, 114, 164 ... ms).
+        """
         if self.popen.poll() is not None:
             return 0.0
+        try:
+            pidfd = os.pidfd_open(self.popen.pid)
+        except OSError:  # no pidfd (an old kernel): Popen's polling
+            pidfd = None
         t0 = time.monotonic()
         self.popen.send_signal(sig)
-        try:
-            self.popen.wait(timeout)
-        except subprocess.TimeoutExpired:
-            self.popen.kill()
-            self.popen.wait()
-        return time.monotonic() - t0
+        if pidfd is None:
+            try:
+                self.popen.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.popen.kill()
+            seconds = time.monotonic() - t0
+        else:
+            poller = select.poll()
+            poller.register(pidfd, select.POLLIN)
+            exited = poller.poll(timeout * 1000.0)
+            seconds = time.monotonic() - t0
+            os.close(pidfd)
+            if not exited:
+                self.popen.kill()
+        self.popen.wait()
+        return seconds
 
 
 def rss_bytes(pid: int) -> int | None:
