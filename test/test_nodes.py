@@ -310,8 +310,9 @@ def test_watchdog_degrades_and_resumes_when_the_controller_is_killed_realtime(do
         assert all(e == 0.0 for e in tail[tail.index(0.0):])  # the drive applies no torque
         ctrl = harness.start("controller", harness.node_command("controller", params, over), env, tmp_path)
         assert collector.spin_until(lambda: _status(collector, "plant:").get("watchdog") == "ok", 60)
-        m = len(collector.samples.effort)
-        assert collector.spin_until(lambda: any(e != 0.0 for e in collector.samples.effort[m:]), 30)  # commanding
+        # commanding again: the plant's own status says it applies a torque (the collector's copy of the 2 kHz
+        # states may lag behind by seconds under load -- rclpy message objects -- and still show the zeros)
+        assert collector.spin_until(lambda: (_status(collector, "plant:").get("torque") or 0.0) != 0.0, 30)
     finally:
         for p in (plant, ctrl):
             p.terminate()
