@@ -41,8 +41,8 @@ def test_sigint_and_sigterm_stop_every_node_within_a_second_under_load(tmp_path)
 def _check_stops(stops, limit: float = 1.0) -> None:
     """Every stop within ``limit`` seconds (issue 9: 1 s), clean, with status 0; the median well under it.
 
-    Measured through a pidfd (the exit itself, not a polling sleep): under this load the stops took 20-180 ms,
-    also with two more busy processes outside the test (``sdfric bench signals`` runs 120 of them).
+    Measured through a pidfd (the exit itself, not a polling sleep): with two more busy processes outside the
+    test, 24 traced stops took 41-165 ms (``sdfric bench signals`` runs 120 of them).
     """
     for s in stops:
         assert s.seconds < limit, (s.node, s.signal, s.time_mode, s.seconds)
