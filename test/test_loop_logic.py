@@ -11,8 +11,9 @@ import yaml
 
 from sdfric_ros.core.config import load_config
 from sdfric_ros.core.envelope import estimate_envelope
-from sdfric_ros.ros.logic import (ControllerLogic, DelayStats, DropCounter, Dropped, MonitorLogic, PeriodStats,
-                             PlantModel, check_command, pick_joint, stamp_ns, theory)
+from sdfric_ros.ros.logic import (ControllerLogic, DelayStats, DropCounter, Dropped, PeriodStats, PlantModel,
+                             check_command, pick_joint, stamp_ns)
+from sdfric_ros.ros.monitor_logic import MonitorLogic, theory
 from sdfric_ros.ros.params import CONTROLLER, MONITOR, PLANT, SPECS, validate
 from sdfric_ros.core.parameters import ControlParameters, DiskParameters, InitialState
 from sdfric_ros.core.simulator import simulate

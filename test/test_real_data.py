@@ -14,7 +14,7 @@ from sdfric_ros.bags.cdr import joint_series
 from sdfric_ros.bags.reader import read_bag
 from sdfric_ros.core.halfcycle_fit import fit_map
 from sdfric_ros.core.point_analysis import predicted_envelope
-from sdfric_ros.ros.logic import MonitorLogic
+from sdfric_ros.ros.monitor_logic import MonitorLogic
 
 from drive_bags import EXPECTED, PAPER, drive, exact_amplitudes, loop_parameters, write_bag
 

@@ -15,7 +15,8 @@ Everything here is testable without a ROS graph.
   the one-command-per-sample bookkeeping of the sim-mode lockstep.
 * :class:`PeriodStats` measures achieved periods (mean, p99, max, late, missed).
 * :class:`DelayStats` measures the loop's delay (realtime: state sample -> torque at the disk).
-* The monitor's :class:`MonitorLogic` is in :mod:`sdfric_ros.ros.monitor_logic` (re-exported here).
+* The monitor's :class:`MonitorLogic` is in :mod:`sdfric_ros.ros.monitor_logic`: not imported here, so that
+  plant and controller load neither the estimator nor scipy (a lighter process starts and exits faster).
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from sdfric_ros.core.parameters import ControlParameters, DiskParameters, Initia
 from sdfric_ros.core.simulator import REVERSAL, STICK, CommandPipeline, Encoder, advance_interval, propagate
 
 __all__ = ["DROP_KINDS", "Dropped", "pick_joint", "joint_values", "check_command", "DropCounter", "PlantModel", "stamp_ns",
-           "PeriodStats", "ControllerLogic", "DelayStats", "Theory", "theory", "cheap_theory", "Background", "MonitorLogic"]
+           "PeriodStats", "ControllerLogic", "DelayStats"]
 
 DROP_KINDS = ("empty", "missing_joint", "length_mismatch", "non_finite", "malformed")
 
@@ -340,6 +341,3 @@ class DelayStats:
         return {"delay_mean": float(a.mean()), "delay_median": float(median), "delay_p99": float(p99),
                 "delay_max": float(a.max())}
 
-
-# the monitor's logic lives in its own module; re-exported here for the nodes and tests that import it from here
-from sdfric_ros.ros.monitor_logic import Background, MonitorLogic, Theory, cheap_theory, theory  # noqa: E402
