@@ -4,9 +4,11 @@ params files, run-time parameters without the ros2 CLI (``sdfric param``)."""
 from __future__ import annotations
 
 import os
+import signal
 import statistics
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -38,29 +40,31 @@ def test_sigint_and_sigterm_stop_every_node_within_a_second_under_load(tmp_path)
     _check_stops(stops)
 
 
-def _check_stops(stops, limit: float = 1.0) -> None:
-    """Every stop within ``limit`` seconds (issue 9: 1 s), clean, with status 0; the median well under it.
+def _check_stops(stops, gone_within: float = 1.0) -> None:
+    """Every node's own code ended within 1 s of the signal (issue 9) and the process was gone within
+    ``gone_within``; clean, with status 0; the median well under a second.
 
     Measured through a pidfd (the exit itself, not a polling sleep): with two more busy processes outside the
     test, 24 traced stops took 41-165 ms (``sdfric bench signals`` runs 120 of them).
     """
     for s in stops:
-        assert s.seconds < limit, (s.node, s.signal, s.time_mode, s.seconds)
+        assert s.exit_seconds < 1.0, (s.node, s.signal, s.time_mode, s.exit_seconds)
+        assert s.seconds < gone_within, (s.node, s.signal, s.time_mode, s.exit_seconds, s.seconds)
         assert s.returncode == 0, (s.node, s.signal, s.log[-1000:])
         assert s.clean, (s.node, s.signal, s.log[-1000:])
     assert statistics.median(s.seconds for s in stops) < 0.5, sorted(round(s.seconds, 3) for s in stops)
 
 
 def test_signals_stop_every_node_in_realtime_mode(tmp_path):
-    """Realtime stops are allowed 2 s: ``sdfric bench signals`` saw one realtime controller stop of 1.26 s in
-    120 (every other stop, sim or realtime, under 0.6 s), not explained yet.  A suspect: the wheel's
-    EventsExecutor sometimes leaves a due timer unserved for ~0.33 s (traced: the main thread idle in its event
-    wait; 5 of 25 three-second runs at tau = 1 ms under load, none in 50 with the SingleThreadedExecutor), and
-    the controller's shutdown destroys that timer."""
+    """Realtime: each node's own code ends within 1 s too; the process is allowed 2 s to be gone.  Traced under
+    two busy processes (458 realtime controller stops in 4 runs; ``harness.leader_exited``): the code always
+    ended within 0.24 s, but 7 times the process was gone only after 0.67-2.05 s -- its main thread a zombie,
+    its last thread in uninterruptible sleep in the kernel's teardown of the address space (a lock wait in
+    ``unlink_anon_vmas`` / ``unlink_file_vma_batch_process``; kcompactd was running in the one case watched)."""
     with harness.CpuLoad(2):
         stops = harness.signal_stops([CONFIG / "sdfric.yaml"], 1, log_dir=tmp_path, time_mode="realtime")
     assert len(stops) == 6
-    _check_stops(stops, limit=2.0)
+    _check_stops(stops, gone_within=2.0)
 
 
 def _run(*argv: str, env: dict | None = None, timeout: float = 120) -> subprocess.CompletedProcess:
@@ -141,3 +145,41 @@ def test_sdfric_param_sets_and_gets_a_running_nodes_parameter(domain, tmp_path):
         ctrl.terminate()
         collector.close()
     assert ctrl.popen.returncode == 0
+
+
+def test_terminate_times_the_process_own_end_apart_from_its_disappearance(tmp_path):
+    """A process whose main thread ends (``pthread_exit``: a zombie leader) while another thread runs on for
+    0.5 s: its own end is seen at the first, the process gone only after the second."""
+    code = ("import ctypes, signal, threading, time\n"
+            "stop = threading.Event()\n"
+            "signal.signal(signal.SIGTERM, lambda *a: stop.set())\n"
+            "threading.Thread(target=lambda: (stop.wait(), time.sleep(0.5))).start()\n"
+            "print('up', flush=True)\n"
+            "while not stop.wait(0.01):\n"
+            "    pass\n"
+            "ctypes.CDLL(None).pthread_exit(None)  # the main thread ends; the other one 0.5 s later\n")
+    log = tmp_path / "p.log"
+    with open(log, "wb") as fh:
+        popen = subprocess.Popen([sys.executable, "-c", code], stdout=fh, stderr=subprocess.STDOUT)
+    proc = harness.Proc("thread", popen, log)
+    for _ in range(2000):
+        if "up" in proc.output():
+            break
+        time.sleep(0.005)
+    gone = proc.terminate(signal.SIGTERM, timeout=30.0)
+    assert proc.exit_seconds < 0.3 and gone > 0.45 and gone - proc.exit_seconds > 0.3, (proc.exit_seconds, gone)
+    assert popen.returncode == 0 and "Traceback" not in proc.output()
+
+
+def test_terminate_of_a_plain_exit_sees_both_at_once(tmp_path):
+    log = tmp_path / "p.log"
+    with open(log, "wb") as fh:
+        popen = subprocess.Popen([sys.executable, "-c", "import time; print('up', flush=True); time.sleep(60)"],
+                                 stdout=fh, stderr=subprocess.STDOUT)
+    proc = harness.Proc("sleeper", popen, log)
+    for _ in range(2000):
+        if "up" in proc.output():
+            break
+        time.sleep(0.005)
+    gone = proc.terminate(signal.SIGTERM, timeout=30.0)
+    assert popen.returncode == -signal.SIGTERM and 0.0 <= gone - proc.exit_seconds <= 0.05, (proc.exit_seconds, gone)

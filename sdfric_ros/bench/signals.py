@@ -32,21 +32,24 @@ def bench_signals(repeat: int) -> str:
     lines = [f"Machine: {machine_line()}; rclpy {package_version('ros-jazzy-rclpy')}. Two busy processes load "
              "the 2 cores throughout. Each stop: the loop runs (plant, controller, monitor; point A), one node "
              f"gets the signal, then it is started again. {ROUNDS // 2} rounds in sim mode and {ROUNDS // 2} in "
-             "realtime mode; a stop is *ok* when the node exited within 1 s with status 0 and its log has no "
-             "traceback and no FATAL.",
+             "realtime mode; a stop is *ok* when the process was gone within 1 s with status 0 and its log has "
+             "no traceback and no FATAL. Times from the signal until the process was gone (a pidfd); *own end*: "
+             "until its main thread had ended (exit called, its code done; the kernel then still tears the "
+             "address space down).",
              "",
-             "| node | signal | stops | ok | exit status 0 | clean log | median [s] | max [s] |",
-             "|---|---|---|---|---|---|---|---|"]
+             "| node | signal | stops | ok | exit status 0 | clean log | median [s] | max [s] | own end max [s] |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for node in ("plant", "controller", "monitor"):
         for sig in ("SIGINT", "SIGTERM"):
             rows = [s for s in stops if s.node == node and s.signal == sig]
             secs = [s.seconds for s in rows]
             lines.append(f"| {node} | {sig} | {len(rows)} | {sum(s.ok for s in rows)} | "
                          f"{sum(s.returncode == 0 for s in rows)} | {sum(s.clean for s in rows)} | "
-                         f"{statistics.median(secs):.3f} | {max(secs):.3f} |")
+                         f"{statistics.median(secs):.3f} | {max(secs):.3f} | "
+                         f"{max(s.exit_seconds for s in rows):.3f} |")
     bad = [s for s in stops if not s.ok]
     lines += ["", f"Total: {len(stops) - len(bad)} of {len(stops)} stops ok."]
     for s in bad[:5]:
-        lines.append(f"- not ok: {s.node} {s.signal} ({s.time_mode}): {s.seconds:.3f} s, status {s.returncode}, "
-                     f"clean log {s.clean}")
+        lines.append(f"- not ok: {s.node} {s.signal} ({s.time_mode}): gone after {s.seconds:.3f} s, own end "
+                     f"{s.exit_seconds:.3f} s, status {s.returncode}, clean log {s.clean}")
     return "\n".join(lines)

@@ -1,12 +1,10 @@
 """Start the nodes as separate processes on an isolated ROS domain and collect what they publish.
 
-Used by the integration tests, ``sdfric loop`` (``make demo``) and ``sdfric
-bench ros``.  Each node runs as ``python -m sdfric_ros.ros.entry <exe> --ros-args
-...`` (what the installed executables run) with ``ROS_DOMAIN_ID`` from :func:`allocate_domain` (10..39, locked with
-a file so concurrent runs of this module never share one) and
-``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``.  A :class:`Collector` node in this
-process records /joint_states, /effort_controller/commands and /diagnostics.
-rclpy is imported only when a collector is made.
+Used by the integration tests, ``sdfric loop`` (``make demo``) and ``sdfric bench ros``.  Each node runs as
+``python -m sdfric_ros.ros.entry <exe> --ros-args ...`` (what the installed executables run) with
+``ROS_DOMAIN_ID`` from :func:`allocate_domain` (10..39, locked with a file so concurrent runs of this module
+never share one) and ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``.  A :class:`Collector` node in this process
+records /joint_states, /effort_controller/commands and /diagnostics; rclpy is imported only when one is made.
 """
 
 from __future__ import annotations
@@ -96,6 +94,7 @@ class Proc:
     name: str
     popen: subprocess.Popen
     log: Path
+    exit_seconds: float = 0.0  # of the last terminate(): from the signal to the process's own end (see there)
 
     def output(self) -> str:
         try:
@@ -104,35 +103,56 @@ class Proc:
             return ""
 
     def terminate(self, sig: int = signal.SIGTERM, timeout: float = 5.0) -> float:
-        """Send ``sig``; return the seconds until the process exited (kill after ``timeout``).
+        """Send ``sig``; return the seconds until the process was gone (kill after ``timeout``).
 
-        The exit is seen through a pidfd the moment it happens (``Popen.wait`` polls with sleeps that grow to
-        50 ms, which would round every stop up to the next of 64, 114, 164 ... ms).
+        The end is seen through a pidfd (``Popen.wait`` sleeps up to 50 ms between polls); on the way,
+        :attr:`exit_seconds` records when the process's own code had ended (:func:`leader_exited`).
         """
+        self.exit_seconds = 0.0
         if self.popen.poll() is not None:
             return 0.0
         try:
             pidfd = os.pidfd_open(self.popen.pid)
-        except OSError:  # no pidfd (an old kernel): Popen's polling
+        except OSError:  # no pidfd (an old kernel): Popen.poll every EXIT_POLL
             pidfd = None
         t0 = time.monotonic()
         self.popen.send_signal(sig)
-        if pidfd is None:
-            try:
-                self.popen.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.popen.kill()
-            seconds = time.monotonic() - t0
-        else:
-            poller = select.poll()
+        exit_seconds, gone = None, False
+        poller = select.poll()
+        if pidfd is not None:
             poller.register(pidfd, select.POLLIN)
-            exited = poller.poll(timeout * 1000.0)
-            seconds = time.monotonic() - t0
+        while not gone and time.monotonic() < t0 + timeout:
+            gone = bool(poller.poll(EXIT_POLL * 1000.0)) if pidfd is not None else self.popen.poll() is not None
+            if exit_seconds is None and not gone and leader_exited(self.popen.pid):
+                exit_seconds = time.monotonic() - t0
+        seconds = time.monotonic() - t0
+        if pidfd is not None:
             os.close(pidfd)
-            if not exited:
-                self.popen.kill()
+        if not gone:
+            self.popen.kill()
         self.popen.wait()
+        self.exit_seconds = seconds if exit_seconds is None else exit_seconds
         return seconds
+
+
+#: How often [s] :meth:`Proc.terminate` looks whether the process's main thread has ended yet.
+EXIT_POLL = 0.005
+
+
+def leader_exited(pid: int) -> bool:
+    """Whether the main thread of a live process has ended (a zombie while the kernel finishes the exit).
+
+    Traced under load: in 7 of 458 realtime controller stops the last thread of the node sat 0.5-2 s in
+    uninterruptible sleep in the kernel's address-space teardown (a lock wait in ``unlink_anon_vmas`` or
+    ``unlink_file_vma_batch_process``), its main thread long a zombie and its code done.
+    """
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as fh:
+            stat = fh.read()
+    except OSError:
+        return True
+    state = stat[stat.rindex(b")") + 2:stat.rindex(b")") + 3]
+    return state in (b"Z", b"X")
 
 
 def rss_bytes(pid: int) -> int | None:
@@ -171,10 +191,11 @@ class Stop:
     node: str
     signal: str
     time_mode: str
-    seconds: float  # from the signal to the exit
+    seconds: float  # from the signal until the process was gone
     returncode: int | None
     clean: bool  # no traceback, no FATAL in its log
     log: str
+    exit_seconds: float = 0.0  # from the signal to the process's own end (:meth:`Proc.terminate`)
 
     @property
     def ok(self) -> bool:
@@ -214,7 +235,7 @@ def signal_stops(params_files: Sequence[str | Path], rounds: int, *, log_dir: st
                         seconds = proc.terminate(sig, timeout=10.0)
                         out = proc.output()
                         stops.append(Stop(name, signal.Signals(sig).name, time_mode, seconds, proc.popen.returncode,
-                                          "Traceback" not in out and "FATAL" not in out, out))
+                                          "Traceback" not in out and "FATAL" not in out, out, proc.exit_seconds))
                         new = start(name, argv[name], env, log_dir / f"{name}_{k}_{signal.Signals(sig).name}")
                         procs[name] = new
                         pid = new.popen.pid
