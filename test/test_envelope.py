@@ -233,3 +233,10 @@ def test_the_map_fit_never_ends_far_worse_than_the_true_map():
             (n, r, c, sigma, fit.r)
         checked += 1
     assert checked > 1100
+
+
+def test_fit_map_refuses_fewer_than_three_amplitudes_in_the_package_error_family():
+    from sdfric_ros.core.errors import InputError
+    from sdfric_ros.core.halfcycle_fit import fit_map
+    with pytest.raises(InputError, match="at least three amplitudes, got 2"):
+        fit_map(np.array([0.4, 0.3]))

@@ -33,3 +33,12 @@ def test_array_forms_equal_scalar_forms():
     assert np.allclose(phi2_array(z), [phi2(v) for v in Z], rtol=5e-16, atol=0)
     small = np.array([1e-6, 2e-3])  # fewer Horner terms when every z is small: still exact
     assert np.allclose(phi2_array(small), [phi2(v) for v in small], rtol=2e-16, atol=0)
+
+
+@pytest.mark.parametrize("z", [-60.0, -3.0, -1.0, -0.999, -0.5, -1e-3, -1e-9])
+def test_negative_arguments_too(z):
+    """Outside the range in use (z >= 0), but right: the series only where |z| < 1, the direct form beyond."""
+    for got, ref in zip((phi1(z), phi2(z), psi(z), chi(z)), exact(z)):
+        assert got == pytest.approx(ref, rel=1e-13, abs=1e-300)
+    mixed = np.array([z, 0.5, 3.0, -0.2])
+    assert np.allclose(phi2_array(mixed), [phi2(v) for v in mixed.tolist()], rtol=5e-16, atol=0)

@@ -185,3 +185,9 @@ def test_self_consistent_v_changes_the_df_verdicts(tmp_path):
     rows = {p.name: analyse_point(cfg, p) for p in cfg.points.values()}
     assert rows["B"]["df_stable"] is False and rows["C"]["df_stable"] is True
     assert rows["A"]["df_stable"] is True  # at A the self-consistent V is Table 1's V
+
+
+def test_kp_critical_is_even_in_x0_and_none_without_motion(paper):
+    disk = paper.disk
+    assert st.kp_critical(disk, 0.02, -0.4) == st.kp_critical(disk, 0.02, 0.4) is not None
+    assert st.kp_critical(disk, 0.02, 0.0) is None

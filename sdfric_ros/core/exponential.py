@@ -64,7 +64,7 @@ def phi2(z: float) -> float:
     float
         1/2 at z = 0 (the series below z = 1).
     """
-    if z < _SERIES_BELOW:
+    if abs(z) < _SERIES_BELOW:
         return _series(z, 0.5, lambda k: -1.0 / (k + 3))
     return (z + math.expm1(-z)) / (z * z)
 
@@ -82,7 +82,7 @@ def psi(z: float) -> float:
     float
         1/2 at z = 0 (the series below z = 1).
     """
-    if z < _SERIES_BELOW:
+    if abs(z) < _SERIES_BELOW:
         return _series(z, 0.5, lambda k: -(k + 2) / ((k + 1) * (k + 3)))
     return (1.0 - (1.0 + z) * math.exp(-z)) / (z * z)
 
@@ -100,7 +100,7 @@ def chi(z: float) -> float:
     float
         0 at z = 0 (the series below z = 1).
     """
-    if z < _SERIES_BELOW:
+    if abs(z) < _SERIES_BELOW:
         if z == 0.0:
             return 0.0
         return _series(z, z / 6.0, lambda k: -(k + 2) / ((k + 1) * (k + 4)))
@@ -140,7 +140,8 @@ def phi2_array(z: np.ndarray) -> np.ndarray:
         The shape of ``z``.
     """
     z = np.asarray(z, dtype=float)
-    small = z[z < _SERIES_BELOW]
+    near = np.abs(z) < _SERIES_BELOW
+    small = np.abs(z[near])
     z_top = float(np.max(small)) if small.size else 0.0
     terms = 1
     while terms < 24 and z_top**terms / math.factorial(terms + 2) > 1e-18:
@@ -150,4 +151,4 @@ def phi2_array(z: np.ndarray) -> np.ndarray:
         series = series * -z + 1.0 / math.factorial(n + 2)
     with np.errstate(divide="ignore", invalid="ignore"):
         direct = (z + np.expm1(-z)) / (z * z)
-    return np.where(z < _SERIES_BELOW, series, direct)
+    return np.where(near, series, direct)

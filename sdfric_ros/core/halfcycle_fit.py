@@ -32,6 +32,7 @@ import numpy as np
 from scipy import stats
 
 from sdfric_ros.core.contracts import Envelope
+from sdfric_ros.core.errors import InputError
 
 __all__ = ["LINEAR_BAND", "GROWTH_FACTOR", "ROBUST_MIN_PAIRS", "MapFit", "sequence", "fit_map",
            "confident_class", "point_class"]
@@ -224,8 +225,8 @@ def fit_map(amplitudes: np.ndarray, *, amplitude_std: float = 0.0, relative_std:
 
     Raises
     ------
-    ValueError
-        Fewer than three amplitudes.
+    InputError
+        Fewer than three amplitudes (a ValueError too).
     """
     with np.errstate(all="ignore"):  # a diverging run's amplitudes reach 1e100: non-finite results are handled
         return _fit_map(np.asarray(amplitudes, dtype=float), amplitude_std, relative_std, iterations)
@@ -234,7 +235,7 @@ def fit_map(amplitudes: np.ndarray, *, amplitude_std: float = 0.0, relative_std:
 def _fit_map(y: np.ndarray, amplitude_std: float, relative_std: np.ndarray | None, iterations: int) -> MapFit:
     n = y.size
     if n < 3:
-        raise ValueError("fit_map needs at least three amplitudes")
+        raise InputError(f"fit_map needs at least three amplitudes, got {n}")
     X = np.column_stack([y[:-1], -np.ones(n - 1)])
     r0, c0 = np.linalg.lstsq(X, y[1:], rcond=None)[0]
     theta = np.array([y[0], r0, c0])

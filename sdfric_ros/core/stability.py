@@ -381,14 +381,16 @@ def kp_critical(disk: DiskParameters, sample_period: float, x0: float) -> float 
     sample_period : float
         tau [s].
     x0 : float
-        Initial amplitude about the setpoint [rad], v0 = 0.
+        Initial angle about the setpoint [rad], v0 = 0 (its sign does not matter: the loop is symmetric).
 
     Returns
     -------
     float or None
-        kp_cr [N m/rad], None where Eq. 24 has no root.
+        kp_cr [N m/rad], None where Eq. 24 has no root (and for x0 = 0: no motion to be unstable).
     """
-    friction_number = disk.coulomb_friction * sample_period**2 / (disk.inertia * x0)
+    if x0 == 0.0:
+        return None
+    friction_number = disk.coulomb_friction * sample_period**2 / (disk.inertia * abs(x0))
     kappa = kappa_critical(disk.beta * sample_period, friction_number)
     return None if kappa is None else kappa * disk.inertia / sample_period**2
 
