@@ -12,9 +12,7 @@ from __future__ import annotations
 import fcntl
 import os
 import random
-import select
 import signal
-import subprocess
 import sys
 import time
 from dataclasses import dataclass, field
@@ -23,6 +21,11 @@ from typing import Callable, Iterable, Sequence
 
 from sdfric_ros.core.diagnostics import from_text, to_text
 from sdfric_ros.core.errors import RuntimeFailure
+from sdfric_ros.ros.processes import EXIT_POLL, CpuLoad, Proc, leader_exited, rss_bytes, start
+
+__all__ = ["Domain", "allocate_domain", "ros_env", "node_command", "Stop", "signal_stops", "Samples", "Collector",
+           "LoopRun", "run_loop", "run_realtime", "Proc", "EXIT_POLL", "leader_exited", "rss_bytes", "CpuLoad",
+           "start"]  # the process helpers live in sdfric_ros.ros.processes
 
 DOMAIN_RANGE = range(10, 40)
 LOCK_DIR = Path(os.environ.get("TMPDIR", "/tmp"))
@@ -85,103 +88,6 @@ def node_command(exe: str, params_files: Iterable[str | Path] = (), overrides: d
     for k, v in (overrides or {}).items():
         argv += ["-p", f"{k}:={to_text(v) or repr('')}"]  # an empty string is '' for rcl
     return argv
-
-
-@dataclass
-class Proc:
-    """A started node process; its output goes to files (no pipe can fill up)."""
-
-    name: str
-    popen: subprocess.Popen
-    log: Path
-    exit_seconds: float = 0.0  # of the last terminate(): from the signal to the process's own end (see there)
-
-    def output(self) -> str:
-        try:
-            return self.log.read_text(errors="replace")
-        except OSError:
-            return ""
-
-    def terminate(self, sig: int = signal.SIGTERM, timeout: float = 5.0) -> float:
-        """Send ``sig``; return the seconds until the process was gone (kill after ``timeout``).
-
-        The end is seen through a pidfd (``Popen.wait`` sleeps up to 50 ms between polls); on the way,
-        :attr:`exit_seconds` records when the process's own code had ended (:func:`leader_exited`).
-        """
-        self.exit_seconds = 0.0
-        if self.popen.poll() is not None:
-            return 0.0
-        try:
-            pidfd = os.pidfd_open(self.popen.pid)
-        except OSError:  # no pidfd (an old kernel): Popen.poll every EXIT_POLL
-            pidfd = None
-        t0 = time.monotonic()
-        self.popen.send_signal(sig)
-        exit_seconds, gone = None, False
-        poller = select.poll()
-        if pidfd is not None:
-            poller.register(pidfd, select.POLLIN)
-        while not gone and time.monotonic() < t0 + timeout:
-            gone = bool(poller.poll(EXIT_POLL * 1000.0)) if pidfd is not None else self.popen.poll() is not None
-            if exit_seconds is None and not gone and leader_exited(self.popen.pid):
-                exit_seconds = time.monotonic() - t0
-        seconds = time.monotonic() - t0
-        if pidfd is not None:
-            os.close(pidfd)
-        if not gone:
-            self.popen.kill()
-        self.popen.wait()
-        self.exit_seconds = seconds if exit_seconds is None else exit_seconds
-        return seconds
-
-
-#: How often [s] :meth:`Proc.terminate` looks whether the process's main thread has ended yet.
-EXIT_POLL = 0.005
-
-
-def leader_exited(pid: int) -> bool:
-    """Whether the main thread of a live process has ended (a zombie while the kernel finishes the exit).
-
-    Traced under load: in 7 of 458 realtime controller stops the last thread of the node sat 0.5-2 s in
-    uninterruptible sleep in the kernel's address-space teardown (a lock wait in ``unlink_anon_vmas`` or
-    ``unlink_file_vma_batch_process``), its main thread long a zombie and its code done.
-    """
-    try:
-        with open(f"/proc/{pid}/stat", "rb") as fh:
-            stat = fh.read()
-    except OSError:
-        return True
-    state = stat[stat.rindex(b")") + 2:stat.rindex(b")") + 3]
-    return state in (b"Z", b"X")
-
-
-def rss_bytes(pid: int) -> int | None:
-    """The resident set size of a live process [bytes] (Linux ``/proc``), None once it is gone."""
-    try:
-        with open(f"/proc/{pid}/status") as fh:
-            for line in fh:
-                if line.startswith("VmRSS:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        return None
-    return None
-
-
-class CpuLoad:
-    """``n`` busy processes competing for the cores while the context is open (tests and benchmarks)."""
-
-    def __init__(self, n: int = 2) -> None:
-        self.n = n
-        self.procs: list[subprocess.Popen] = []
-
-    def __enter__(self) -> "CpuLoad":
-        self.procs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(self.n)]
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        for p in self.procs:
-            p.kill()
-            p.wait()
 
 
 @dataclass
@@ -248,16 +154,6 @@ def signal_stops(params_files: Sequence[str | Path], rounds: int, *, log_dir: st
                 p.terminate(signal.SIGKILL)
             collector.close()
     return stops
-
-
-def start(name: str, argv: list[str], env: dict, log_dir: Path) -> Proc:
-    """Start one process; stdout and stderr go to ``<log_dir>/<name>.log``."""
-    Path(log_dir).mkdir(parents=True, exist_ok=True)
-    log = Path(log_dir) / f"{name}.log"
-    fh = open(log, "wb")
-    popen = subprocess.Popen(argv, env=env, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
-    fh.close()
-    return Proc(name, popen, log)
 
 
 @dataclass
@@ -376,6 +272,32 @@ class LoopRun:
         return next((v for k, v in self.status.items() if k.startswith("monitor:")), {})
 
 
+def _until_finished(collector: "Collector", procs: Sequence[Proc], watch, collect_states: bool,
+                    timeout: float) -> bool:
+    """Spin until the plant has finished and the monitor (and the collector) saw every sample; then let the
+    collector's command reader catch up with the commands the plant received (under load it can lag the
+    state reader by dozens)."""
+    expected: list[int] = []
+
+    def plant() -> dict:
+        return next((v for k, v in collector.status.items() if k.startswith("plant:")), {})
+
+    def done() -> bool:
+        if watch is not None:
+            watch(procs, collector)
+        if plant().get("finished") and not expected:
+            expected.append(int(plant()["sample"]) + 1)
+        mon = next((v for k, v in collector.status.items() if k.startswith("monitor:")), {})
+        return bool(expected) and (len(collector.samples.stamps) >= expected[0] or not collect_states) and \
+            mon.get("n_samples", -1) >= expected[0]
+
+    ok = collector.spin_until(done, timeout, procs)
+    if ok and collect_states:
+        received = int(plant().get("commands") or 0)
+        collector.spin_until(lambda: len(collector.commands) >= received, min(timeout, 30.0), procs)
+    return ok
+
+
 def run_loop(params_files: Sequence[str | Path], duration: float, *, overrides: dict | None = None,
              log_dir: str | Path, timeout: float = 120.0, executables: dict[str, str] | None = None,
              domain_id: int | None = None, collect_states: bool = True, composed: bool = False,
@@ -418,20 +340,7 @@ def run_loop(params_files: Sequence[str | Path], duration: float, *, overrides: 
         if not composed:
             procs.insert(0, start("plant", node_command("plant", params_files, plant_over, exes.get("plant")), env,
                                   log_dir))
-        expected: list[int] = []
-
-        def done() -> bool:
-            if watch is not None:
-                watch(procs, collector)
-            s = collector.samples
-            plant = next((v for k, v in collector.status.items() if k.startswith("plant:")), {})
-            if plant.get("finished") and not expected:
-                expected.append(int(plant["sample"]) + 1)
-            mon = next((v for k, v in collector.status.items() if k.startswith("monitor:")), {})
-            return bool(expected) and (len(s.stamps) >= expected[0] or not collect_states) and \
-                mon.get("n_samples", -1) >= expected[0]
-
-        ok = collector.spin_until(done, timeout, procs)
+        ok = _until_finished(collector, procs, watch, collect_states, timeout)
         early = {p.name: p.popen.returncode for p in procs if p.popen.poll() is not None}
         arrivals = collector.samples.arrivals
         wall = arrivals[-1] - arrivals[0] if len(arrivals) > 1 else 0.0
