@@ -44,6 +44,12 @@ def _rows(repeat: int, tmp: str) -> dict[str, list[float]]:
     return rows
 
 
+def _ratio_range(num: list[float], den: list[float]) -> str:
+    """The per-run ratios num/den: their median and range, in %."""
+    ratios = [100.0 * a / b for a, b in zip(num, den)]
+    return f"median {statistics.median(ratios):.0f} % (range {min(ratios):.0f}-{max(ratios):.0f} %)"
+
+
 def bench_ros(repeat: int) -> str:
     """The lockstep rates beside raw ping-pongs, measured side by side; realtime timer periods at 1 and 4 ms."""
     params = [package_config_dir() / "sdfric.yaml"]
@@ -81,6 +87,9 @@ def bench_ros(repeat: int) -> str:
               "",
               f"- three processes / raw 2-process: {100 * med['three'] / med['raw2_objects']:.0f} % of the rclpy-object "
               f"ping-pong, {100 * med['three'] / med['raw2']:.0f} % of the serialized one;",
+              f"- per run (the rates of a run are measured back to back, so the host's drift cancels in part): three "
+              f"processes / raw 2-process serialized {_ratio_range(rows['three'], rows['raw2'])}, rclpy objects "
+              f"{_ratio_range(rows['three'], rows['raw2_objects'])};",
               f"- composed / three processes: {med['composed'] / med['three']:.2f}x;",
               f"- composed / raw in-process: {100 * med['composed'] / med['raw1_objects']:.0f} % of the rclpy-object "
               f"ping-pong, {100 * med['composed'] / med['raw1']:.0f} % of the serialized one.",
