@@ -158,28 +158,23 @@ def test_terminate_times_the_process_own_end_apart_from_its_disappearance(tmp_pa
             "while not stop.wait(0.01):\n"
             "    pass\n"
             "ctypes.CDLL(None).pthread_exit(None)  # the main thread ends; the other one 0.5 s later\n")
-    log = tmp_path / "p.log"
-    with open(log, "wb") as fh:
-        popen = subprocess.Popen([sys.executable, "-c", code], stdout=fh, stderr=subprocess.STDOUT)
-    proc = harness.Proc("thread", popen, log)
-    for _ in range(2000):
-        if "up" in proc.output():
-            break
-        time.sleep(0.005)
+    proc = _started_python("thread", code, tmp_path)
     gone = proc.terminate(signal.SIGTERM, timeout=30.0)
     assert proc.exit_seconds < 0.3 and gone > 0.45 and gone - proc.exit_seconds > 0.3, (proc.exit_seconds, gone)
-    assert popen.returncode == 0 and "Traceback" not in proc.output()
+    assert proc.popen.returncode == 0 and "Traceback" not in proc.output()
 
 
 def test_terminate_of_a_plain_exit_sees_both_at_once(tmp_path):
-    log = tmp_path / "p.log"
-    with open(log, "wb") as fh:
-        popen = subprocess.Popen([sys.executable, "-c", "import time; print('up', flush=True); time.sleep(60)"],
-                                 stdout=fh, stderr=subprocess.STDOUT)
-    proc = harness.Proc("sleeper", popen, log)
-    for _ in range(2000):
-        if "up" in proc.output():
-            break
-        time.sleep(0.005)
+    proc = _started_python("sleeper", "import time; print('up', flush=True); time.sleep(60)", tmp_path)
     gone = proc.terminate(signal.SIGTERM, timeout=30.0)
-    assert popen.returncode == -signal.SIGTERM and 0.0 <= gone - proc.exit_seconds <= 0.05, (proc.exit_seconds, gone)
+    assert proc.popen.returncode == -signal.SIGTERM and 0.0 <= gone - proc.exit_seconds <= 0.05, \
+        (proc.exit_seconds, gone)
+
+
+def _started_python(name: str, code: str, log_dir) -> harness.Proc:
+    """``python -c code`` started by the harness, once it has printed 'up' (at most 10 s)."""
+    proc = harness.start(name, [sys.executable, "-c", code], dict(os.environ), log_dir)
+    deadline = time.monotonic() + 10.0
+    while "up" not in proc.output() and time.monotonic() < deadline:
+        time.sleep(0.005)
+    return proc

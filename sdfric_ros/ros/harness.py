@@ -285,8 +285,9 @@ def _until_finished(collector: "Collector", procs: Sequence[Proc], watch, collec
     def done() -> bool:
         if watch is not None:
             watch(procs, collector)
-        if plant().get("finished") and not expected:
-            expected.append(int(plant()["sample"]) + 1)
+        status = plant()
+        if status.get("finished") and not expected:
+            expected.append(int(status["sample"]) + 1)
         mon = next((v for k, v in collector.status.items() if k.startswith("monitor:")), {})
         return bool(expected) and (len(collector.samples.stamps) >= expected[0] or not collect_states) and \
             mon.get("n_samples", -1) >= expected[0]
