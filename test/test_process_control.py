@@ -74,6 +74,45 @@ def _run(*argv: str, env: dict | None = None, timeout: float = 120) -> subproces
 EXE = os.path.join(os.path.dirname(sys.executable), "{}")
 
 
+@pytest.mark.parametrize("how", ["stop", "shutdown"])
+def test_spin_ends_on_a_stop_request_and_on_the_contexts_shutdown(domain, how):
+    """The one spin loop: a stop request (what SIGINT/SIGTERM set) or rclpy's shutdown ends it, with callbacks
+    run meanwhile; nothing else does."""
+    import threading
+
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    from sdfric_ros.ros.runtime import make_executor, spin
+    from sdfric_ros.ros.signals import StopRequest
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node("sdfric_spin_test", context=context)
+    ticks: list[float] = []
+    node.create_timer(0.01, lambda: ticks.append(time.monotonic()))
+    executor = make_executor(context)
+    executor.add_node(node)
+    stop = StopRequest()
+
+    def end() -> None:
+        while len(ticks) < 20:
+            time.sleep(0.01)
+        stop.set() if how == "stop" else context.shutdown()
+    ender = threading.Thread(target=end)
+    ender.start()
+    t0 = time.monotonic()
+    try:
+        spin(executor, stop, context=context)
+        ended = time.monotonic()
+        ender.join()
+        assert len(ticks) >= 20
+        assert ended - t0 < 60.0
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        context.try_shutdown()
+
+
 def test_help_lists_the_parameters_and_exits_before_ros_starts():
     out = _run(EXE.format("plant"), "--help")
     assert out.returncode == 0 and out.stderr == ""

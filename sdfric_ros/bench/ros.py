@@ -61,9 +61,10 @@ def bench_ros(repeat: int) -> str:
             realtime.append((tau, next(v for k, v in st.items() if k.startswith("controller:"))))
     med = {k: statistics.median(v) for k, v in rows.items()}
     lines = [
-        f"Machine: {machine_line()}; rclpy {package_version('ros-jazzy-rclpy')} + Fast DDS, EventsExecutor driven "
-        "by spin_once, reliable QoS, ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST. Shared 2-core VM: rates vary from "
-        "run to run; the rates of a row are measured back to back.",
+        f"Machine: {machine_line()}; rclpy {package_version('ros-jazzy-rclpy')} + Fast DDS, EventsExecutor in "
+        "spin_until_future_complete (nodes and raw ping-pongs alike), reliable QoS, "
+        "ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST. Shared 2-core VM: rates vary from run to run; the rates of a row "
+        "are measured back to back.",
         "",
         f"Lockstep: plant, controller and monitor in sim mode at point A, {DURATION:g} s simulated = "
         f"{int(DURATION / 2e-3) + 1} samples; the plant's samples/s from sample 0 to the last; the monitor saw "

@@ -2,7 +2,7 @@
 
 ``python -m sdfric_ros.ros.echo [--objects]`` answers every ``/sdfric_ping``
 JointState with a Float64MultiArray on ``/sdfric_pong`` (reliable, keep-last
-1000, the EventsExecutor driven by ``spin_once``: what the nodes use).
+1000, the EventsExecutor in ``spin_until_future_complete``: what the nodes use).
 :func:`ping_pong` measures the round trips per second from a ping node that
 publishes the next ping from the pong's callback -- the floor of one lockstep
 step, in another process (two processes) or on the same executor (in-process).
@@ -61,7 +61,9 @@ class _Ping:
 
         from sdfric_ros.bags.cdr import decode_float64_array, joint_state_encoder
         from sdfric_ros.ros.runtime import RELIABLE
+        from rclpy.task import Future
         self.n, self.objects, self.count = n, objects, 0
+        self.done = Future()  # completed by the n-th pong
         self.warm = False  # a warm-up round trip came back (warm-up pings carry -1 and are ignored after)
         self._message, self._decode = JointState, decode_float64_array
         self.node = rclpy.create_node("sdfric_ping", context=context)
@@ -91,6 +93,8 @@ class _Ping:
         self.count += 1
         if self.count < self.n:
             self.send(self.count)
+        elif not self.done.done():
+            self.done.set_result(True)
 
 
 def ping_pong(n: int, *, in_process: bool = False, objects: bool = False, log_dir: str | Path,
@@ -126,10 +130,9 @@ def ping_pong(n: int, *, in_process: bool = False, objects: bool = False, log_di
                 executor.spin_once(timeout_sec=0.05)
             t0 = time.perf_counter()
             ping.send(0)
-            while ping.count < n:
-                if time.monotonic() > deadline:
-                    raise RuntimeError(f"ping-pong lost after {ping.count} round trips")
-                executor.spin_once(timeout_sec=0.05)
+            executor.spin_until_future_complete(ping.done, timeout_sec=max(0.0, deadline - time.monotonic()))
+            if ping.count < n:
+                raise RuntimeError(f"ping-pong lost after {ping.count} round trips")
             return n / (time.perf_counter() - t0)
         finally:
             executor.shutdown()

@@ -23,10 +23,13 @@ import sys
 from typing import Callable, Protocol, Sequence
 
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
+from rclpy.utilities import get_default_context
 
 from sdfric_ros.core.errors import SdfricError, exit_status, one_line
 from sdfric_ros.ros.signals import STOP, StopRequest
@@ -44,7 +47,7 @@ RELIABLE_ALL = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1000, reliabilit
 def make_executor(context=None, kind: str | None = None):
     """The executor of every node: ``SDFRIC_EXECUTOR=events`` (default) or ``single``.
 
-    Both are driven by ``spin_once(timeout_sec)`` (the wheel's EventsExecutor.spin()
+    Both are driven by :func:`spin` (``spin_until_future_complete``; the wheel's EventsExecutor.spin()
     busy-loops and ignores signals; its MultiThreadedExecutor starves pub/sub).
     The wheel's EventsExecutor fails with "SystemError: null argument to internal
     routine" on a raw (serialized) subscription whose callback also takes the
@@ -57,13 +60,35 @@ def make_executor(context=None, kind: str | None = None):
     return SingleThreadedExecutor(context=context)
 
 
-def spin(executor, stop: StopRequest | None = None, until: Callable[[], bool] | None = None, *,
-         context=None, period: float = 0.05) -> None:
-    """``spin_once(period)`` until a stop is requested, ``until()`` holds or the context shuts down."""
-    while (stop is None or not stop.is_set()) and rclpy.ok(context=context):
-        executor.spin_once(timeout_sec=period)
-        if until is not None and until():
-            return
+def spin(executor, stop: StopRequest | None = None, *, context=None, period: float = 0.05) -> None:
+    """Spin the executor's nodes until a stop is requested or the context shuts down.
+
+    ``spin_until_future_complete`` on a future that a steady timer of ``period`` on the first node
+    completes once a stop is requested: the executor runs the callbacks without coming back to Python
+    between them -- a spin_once per callback costs the in-process ping-pong a sixth of its rate and the
+    two-process one a third (``sdfric bench ros``) -- and the timer is Python code at least every
+    ``period``, where a signal's handler runs.  The context's shutdown is learnt from its ``on_shutdown``
+    callback (``rclpy.ok()`` takes a lock and calls into rcl).
+    """
+    down: list[bool] = []
+    (context or get_default_context()).on_shutdown(lambda: down.append(True))  # at once if shut down already
+    stop = StopRequest() if stop is None else stop
+    nodes = list(executor.get_nodes())
+    if not nodes:
+        raise ValueError("spin: the executor has no node")
+    done = Future()
+
+    def check() -> None:
+        if (stop.requested or down) and not done.done():
+            done.set_result(True)
+    timer = nodes[0].create_timer(period, check, clock=Clock(clock_type=ClockType.STEADY_TIME))
+    try:
+        while not done.done() and not down:
+            executor.spin_until_future_complete(done, timeout_sec=1.0)
+    except ExternalShutdownException:  # the context went down while the executor waited
+        pass
+    finally:
+        nodes[0].destroy_timer(timer)
 
 
 class Body(Protocol):

@@ -20,6 +20,8 @@ class StopRequest:
     def __init__(self) -> None:
         self._event = threading.Event()
         self.signals = 0
+        #: True once a stop was requested: a plain attribute, for loops that test it per callback
+        self.requested = False
 
     def install(self) -> None:
         """Handle SIGINT and SIGTERM from now on (main thread only)."""
@@ -34,9 +36,10 @@ class StopRequest:
 
     def _on_signal(self, signum: int, frame: object) -> None:
         self.signals += 1
-        self._event.set()
+        self.set()
 
     def set(self) -> None:
+        self.requested = True
         self._event.set()
 
     def is_set(self) -> bool:
