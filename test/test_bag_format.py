@@ -63,6 +63,29 @@ def test_fast_joint_state_encoder_is_byte_identical():
             assert enc(t, *vals) == encode_joint_state(JointStateSample(t, names, *vals, frame_id="f"))
 
 
+def test_read_many_is_read_one_by_one_and_refuses_another_layout():
+    from sdfric_ros.bags.joint_reader import JointReader
+    enc = joint_state_encoder(("a", "disk_joint"), nanoseconds=True)
+    msgs = [enc(10**9 * k + 7, (0.1 * k, -0.5 * k), (1.0, 2.0 * k), (3.0, -k)) for k in range(300)]
+    reader = JointReader("disk_joint")
+    assert reader.read_many(msgs) is None  # no layout read yet
+    reader.read(msgs[0])
+    batch = reader.read_many(msgs[1:])
+    one = [JointReader("disk_joint").read(m) for m in msgs[1:]]
+    assert batch.stamps_ns == [r.stamp_ns for r in one] and batch.position == [r.position for r in one]
+    assert batch.velocity == [r.velocity for r in one] and batch.effort == [r.effort for r in one]
+    renamed = joint_state_encoder(("b", "disk_joint"), nanoseconds=True)(5, (0.0, 1.0), (0.0, 0.0), (0.0, 0.0))
+    framed = joint_state_encoder(("a", "disk_joint"), "f", nanoseconds=True)(5, (0.0, 1.0), (0.0, 0.0), (0.0, 0.0))
+    fewer = encode_joint_state(JointStateSample(1.0, ("a", "disk_joint"), (0.0, 1.0), (0.0, 0.0), ()))
+    short = encode_joint_state(JointStateSample(1.0, ("a", "disk_joint"), (0.0,), (0.0, 0.0), (0.0, 0.0)))
+    for odd in (renamed, framed, fewer, short, msgs[3][:-8], b"\x00\x00" + msgs[3][2:]):
+        assert reader.read_many([msgs[2], odd, msgs[3]]) is None, odd
+    plain = [encode_joint_state(JointStateSample(k, ("disk_joint",), (float(k),), (), (2.0,))) for k in range(3)]
+    r2 = JointReader("disk_joint")
+    r2.read(plain[0])
+    assert r2.read_many(plain[1:]) == ([1_000_000_000, 2_000_000_000], [1.0, 2.0], None, [2.0, 2.0])  # no velocity
+
+
 def test_diagnostic_array_codec_matches_rosbags():
     statuses = [{"level": 0, "name": "monitor: envelope", "message": "concave", "hardware_id": "disk",
                  "values": {"kp": "0.5", "sample_period": "0.002", "envelope": "concave"}},

@@ -145,6 +145,27 @@ def test_monitor_logic_on_stamps_matches_batch_estimate_and_theory(point, expect
     assert report["repeated_stamps"] == run.n_samples
 
 
+def test_monitor_update_many_is_update_one_by_one():
+    """The composed monitor's batches give the report of the same samples fed one at a time, byte for byte."""
+    config = load_config()
+    control = config.control(config.point("A"))
+    run = simulate(config.disk, control, config.initial, 3.0)
+    rng = np.random.default_rng(3)
+    stamps = [stamp_ns(float(t)) for t in run.t]
+    stamps[100] = stamps[99]  # a repeated stamp (sample 100 never arrives) and, below, sample 200 lost
+    del stamps[200]
+    x = (run.x + 1e-5 * rng.standard_normal(run.x.size)).tolist()[:len(stamps)]
+    v, u = run.v.tolist()[:len(stamps)], run.u.tolist()[:len(stamps)]
+    one = MonitorLogic(config.disk, control, 0.4, 32.4593, on_grid=True)
+    for k in range(len(stamps)):
+        one.update(stamps[k], x[k], v[k], u[k])
+    many = MonitorLogic(config.disk, control, 0.4, 32.4593, on_grid=True)
+    for k in range(0, len(stamps), 256):
+        many.update_many(stamps[k:k + 256], x[k:k + 256], v[k:k + 256], u[k:k + 256])
+    a, b = one.report()[0], many.report()[0]
+    assert a == b and a["repeated_stamps"] == 1 and a["samples_missed"] == 2 and a["n_samples"] == len(stamps) - 1
+
+
 @pytest.mark.parametrize("tau", [2e-3, 1e-3 / 3, 7.3e-4])
 def test_monitor_counts_samples_that_never_arrived_on_the_sim_grid(tau):
     config = load_config()

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from sdfric_ros.bags.analysis import analyze_bag
-from sdfric_ros.bags.cdr import joint_series
+from sdfric_ros.bags.joint_reader import joint_series
 from sdfric_ros.bags.reader import read_bag
 from sdfric_ros.core.halfcycle_fit import fit_map
 from sdfric_ros.core.point_analysis import predicted_envelope

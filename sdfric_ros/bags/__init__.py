@@ -5,6 +5,7 @@
 ``records``              MCAP records: the chunked file writer, opcodes
 ``cdr``                  the one JointState codec (the other codecs re-exported from cdr_messages)
 ``cdr_messages``         the Float64MultiArray (commands, sample stamp) and DiagnosticArray codecs
+``joint_reader``         one joint out of serialized JointStates: a message, a batch of one layout, a bag
 ``writer``               BagWriter: records on its own thread, flushed every flush_period
 ``writer_files``         the writer thread's MCAP files: the open one, the closed ones, splitting
 ``trajectory_bag``       write_trajectory_bag: a sampled trajectory as a bag (tests, demos)
@@ -14,9 +15,10 @@
 """
 
 from sdfric_ros.bags.cdr import (JointSeries, JointStateSample, decode_diagnostic_array, decode_joint_state,
-                                 encode_diagnostic_array, encode_joint_state, joint_series, joint_state_encoder)
+                                 encode_diagnostic_array, encode_joint_state, joint_state_encoder)
 from sdfric_ros.bags.interfaces import (CLOCK, DIAGNOSTIC_ARRAY, FLOAT64_MULTI_ARRAY, JOINT_STATE, TOPIC_TYPES,
                                         message_definition, type_description_hash)
+from sdfric_ros.bags.joint_reader import joint_series
 from sdfric_ros.bags.metadata import RELIABLE, QosProfile
 from sdfric_ros.bags.reader import BagContents, TopicInfo, find_mcaps, read_bag
 from sdfric_ros.bags.trajectory_bag import write_trajectory_bag

@@ -38,7 +38,8 @@ from typing import TypedDict
 import numpy as np
 
 from sdfric_ros.bags.analysis_parameters import config_parameters, diagnostics_parameters
-from sdfric_ros.bags.cdr import JointSeries, joint_names, joint_series
+from sdfric_ros.bags.cdr import JointSeries, joint_names
+from sdfric_ros.bags.joint_reader import joint_series
 from sdfric_ros.bags.interfaces import DIAGNOSTIC_ARRAY, JOINT_STATE
 from sdfric_ros.bags.reader import BagContents, read_bag
 from sdfric_ros.bags.writer import MESSAGES_LOST

@@ -1,9 +1,7 @@
 """CDR (XCDR1, either endianness) codecs of the two message types the analysis reads and the tests write.
 
-One JointState parser serves both readers: :func:`decode_joint_state` decodes a
-whole message; :func:`joint_series` extracts one joint from many messages
-(the ``sdfric analyze`` hot path), re-using the parsed names block while its
-bytes repeat.  Encoding (:func:`encode_joint_state`, and the template-based
+:func:`decode_joint_state` decodes a whole JointState; reading one joint fast (a
+message, a batch, a bag) is :mod:`sdfric_ros.bags.joint_reader`'s.  Encoding (:func:`encode_joint_state`, and the template-based
 :func:`joint_state_encoder`, ten times faster) is byte-identical to rclpy's.
 
 Alignment in CDR is relative to the end of the 4-byte encapsulation header.
@@ -13,18 +11,14 @@ Examples
 >>> msg = JointStateSample(1.5, ("disk_joint",), (0.4,), (0.0,), (-0.2,))
 >>> decode_joint_state(encode_joint_state(msg)) == msg
 True
->>> s = joint_series([(0, encode_joint_state(msg))], "disk_joint")
->>> s.t.tolist(), s.x.tolist(), s.effort.tolist()
-([1.5], [0.4], [-0.2])
 """
 
 from __future__ import annotations
 
 import math
-import operator
 import struct
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Callable, NamedTuple, Sequence
+from typing import TYPE_CHECKING, Callable, Sequence
 
 import numpy as np
 
@@ -33,8 +27,8 @@ if TYPE_CHECKING:  # the lazy re-exports of __getattr__ below, for linters and t
                                               decode_float64_array, encode_diagnostic_array, float64_array_encoder,
                                               stamped_command_encoder)
 
-__all__ = ["JointStateSample", "JointSeries", "JointReading", "JointReader", "encode_joint_state", "joint_state_encoder",
-           "decode_joint_state", "joint_series", "joint_names", "float64_array_encoder", "decode_float64_array", "SAMPLE_STAMP_LABEL",
+__all__ = ["JointStateSample", "JointSeries", "encode_joint_state", "joint_state_encoder",
+           "decode_joint_state", "joint_names", "float64_array_encoder", "decode_float64_array", "SAMPLE_STAMP_LABEL",
            "stamped_command_encoder", "decode_command", "encode_diagnostic_array",
            "decode_diagnostic_array", "stamp_parts"]
 
@@ -277,174 +271,6 @@ def decode_joint_state(data: bytes | memoryview) -> JointStateSample:
         raise ValueError(f"malformed JointState: {exc}") from None
     return JointStateSample(sec + nsec * 1e-9, tuple(names or ()), position, velocity, effort, frame_id=frame,
                             stamp_ns=sec * 1_000_000_000 + nsec)
-
-
-class JointReading(NamedTuple):
-    """One joint of one JointState, with the array lengths a validity check needs."""
-
-    stamp_ns: int
-    n_names: int
-    index: int  #: of the joint in ``name``; -1 where it is absent
-    n_position: int
-    n_velocity: int
-    n_effort: int
-    position: float | None  #: None where the array is shorter than the index (or the joint absent)
-    velocity: float | None
-    effort: float | None
-
-
-class JointReader:
-    """Reads one joint from serialized JointStates, re-using the parsed names block while its bytes repeat.
-
-    The nodes (one message per callback) and :func:`joint_series` (a bag) read with it: a message of a
-    fixed joint set costs a few struct lookups.
-
-    >>> r = JointReader("b")
-    >>> r.read(encode_joint_state(JointStateSample(2.5, ("a", "b"), (1.0, 2.0), (), (0.5, 0.25))))
-    JointReading(stamp_ns=2500000000, n_names=2, index=1, n_position=2, n_velocity=0, n_effort=2, position=2.0, \
-velocity=None, effort=0.25)
-    """
-
-    def __init__(self, joint: str) -> None:
-        self.joint = joint
-        self._target = joint.encode()
-        self._names: bytes | None = None  # the last names block, its joint index and name count
-        self._index = -1
-        self._n_names = 0
-        self._fast: _FastLayout | None = None  # the layout of the last message
-
-    def read(self, d: bytes | memoryview) -> JointReading:
-        """The joint in one message; ValueError if the bytes are not a JointState.
-
-        A message of the same length, frame and names block as the last one has its values at the
-        same offsets: a few ``unpack_from`` (the steady state of a driver publishing one joint set).
-
-        Parameters
-        ----------
-        d : bytes or memoryview
-            A serialized JointState (encapsulation header first), little or big endian.
-
-        Returns
-        -------
-        JointReading
-            The header stamp [ns] and the joint's values (None where absent).
-
-        Raises
-        ------
-        ValueError
-            The bytes are not a CDR JointState (too short, bad header, sizes beyond the message).
-        """
-        fast = self._fast
-        try:
-            if fast is not None and len(d) == fast.length and d[0] == 0 and d[1] == fast.byte1:
-                v = fast.unpack(d)
-                if fast.checked(v) == fast.expect and d[fast.names_start:fast.names_end] == self._names:
-                    return JointReading(v[0] * 1_000_000_000 + v[1], self._n_names, self._index, *fast.counts,
-                                        *fast.values(v))
-            e = _endianness(d)
-            u32 = _U32[e]
-            sec, nsec = _STAMP[e].unpack_from(d, 4)
-            return self._parse(d, e, u32, sec, nsec, u32.unpack_from(d, 12)[0])
-        except (struct.error, IndexError) as exc:
-            self._names = self._fast = None
-            raise ValueError(f"malformed JointState: {exc}") from None
-
-    def _parse(self, d, e: str, u32: struct.Struct, sec: int, nsec: int, frame: int) -> JointReading:
-        names_start = _pad(16 + frame, 4)
-        n_names = u32.unpack_from(d, names_start)[0]
-        _, index, end = _names_end(d, names_start, u32, self._target)
-        self._names, self._index, self._n_names = bytes(d[names_start:end]), index, n_names
-        offsets, values, counts, count_at = [], [], [], []
-        o = end
-        for _ in range(3):  # position, velocity, effort
-            o = _pad(o, 4)
-            count_at.append(o)
-            k = u32.unpack_from(d, o)[0]
-            o += 4
-            if k:
-                o = _pad(o, 8)
-            if o + 8 * k > len(d):
-                raise struct.error("array beyond the message")
-            at = o + 8 * index if 0 <= index < k else -1
-            offsets.append(at)
-            values.append(_F64[e].unpack_from(d, at)[0] if at >= 0 else None)
-            counts.append(k)
-            o += 8 * k
-        self._fast = _FastLayout(len(d), d[1], e, frame, names_start, end, counts, offsets, count_at)
-        return JointReading(sec * 1_000_000_000 + nsec, n_names, index, *counts, *values)
-
-
-class _FastLayout:
-    """One message layout read with a single ``unpack_from``: the stamp, the frame length, the three array
-    lengths and the joint's values at their offsets (the steady state of a driver publishing one joint set).
-    A message of the same length, endianness, frame length, array lengths and names block has this layout."""
-
-    def __init__(self, length: int, byte1: int, e: str, frame: int, names_start: int, names_end: int,
-                 counts: list[int], offsets: list[int], count_at: list[int]) -> None:
-        self.length, self.byte1, self.names_start, self.names_end = length, byte1, names_start, names_end
-        self.counts = tuple(counts)
-        fields = [(4, "i"), (8, "I"), (12, "I")]
-        checked, values = [2], []
-        for k in range(3):
-            checked.append(len(fields))
-            fields.append((count_at[k], "I"))
-            if offsets[k] >= 0:
-                values.append(len(fields))
-                fields.append((offsets[k], "d"))
-            else:
-                values.append(None)
-        fmt, pos = e, 0
-        for offset, code in fields:  # increasing offsets: pad bytes between them
-            fmt += (f"{offset - pos}x" if offset > pos else "") + code
-            pos = offset + struct.calcsize("<" + code)
-        self.unpack = struct.Struct(fmt).unpack_from
-        self.checked = operator.itemgetter(*checked)
-        self.expect = (frame, *counts)
-        if None not in values:  # the joint in all three arrays: one itemgetter
-            self.values = operator.itemgetter(*values)
-        else:
-            self.values = lambda v: tuple(None if i is None else v[i] for i in values)  # noqa: E731
-
-
-def joint_series(messages: Sequence[tuple[int, bytes]], joint: str) -> JointSeries:
-    """Header stamps, positions, velocities and efforts of ``joint`` from CDR JointState messages.
-
-    Parameters
-    ----------
-    messages : sequence of (int, bytes)
-        ``(log_time, data)`` pairs as :func:`sdfric_ros.bags.reader.read_bag` returns them.
-    joint : str
-        The joint's name.
-
-    Returns
-    -------
-    JointSeries
-        Messages without the joint's position (or malformed) are counted in ``skipped``.
-    """
-    n = len(messages)
-    ts, xs, vs, es = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
-    ns = np.empty(n, dtype=np.int64)
-    k = skipped = 0
-    reader = JointReader(joint)
-    read = reader.read
-    nan = math.nan
-    for _, d in messages:
-        try:
-            r = read(d)
-        except ValueError:
-            skipped += 1
-            continue
-        if r.position is None:
-            skipped += 1
-            continue
-        sec, nsec = divmod(r.stamp_ns, 1_000_000_000)
-        ts[k] = sec + nsec * 1e-9
-        ns[k] = r.stamp_ns
-        xs[k] = r.position
-        vs[k] = nan if r.velocity is None else r.velocity
-        es[k] = nan if r.effort is None else r.effort
-        k += 1
-    return JointSeries(ts[:k], xs[:k], vs[:k], es[:k], skipped, ns[:k])
 
 
 def joint_names(messages: Sequence[tuple[int, bytes]], limit: int = 50) -> list[str]:

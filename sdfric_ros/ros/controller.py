@@ -52,7 +52,8 @@ from rclpy.lifecycle import LifecycleNodeMixin, LifecycleState, TransitionCallba
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from sdfric_ros.bags.cdr import JointReader, float64_array_encoder, stamped_command_encoder
+from sdfric_ros.bags.cdr import float64_array_encoder, stamped_command_encoder
+from sdfric_ros.bags.joint_reader import JointReader
 from sdfric_ros.core.errors import ParameterError
 from sdfric_ros.core.parameters import ControlParameters
 from sdfric_ros.ros.logic import ControllerLogic, DelayStats, DropCounter, PeriodStats

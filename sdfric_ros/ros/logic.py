@@ -27,7 +27,7 @@ from typing import Sequence
 
 import numpy as np
 
-from sdfric_ros.bags.cdr import JointReading
+from sdfric_ros.bags.joint_reader import JointReading
 from sdfric_ros.core.parameters import ControlParameters, DiskParameters, InitialState, delay_split
 from sdfric_ros.core.simulator import REVERSAL, STICK, CommandPipeline, Encoder, advance_interval, propagate
 

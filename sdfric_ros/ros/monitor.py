@@ -38,11 +38,13 @@ from __future__ import annotations
 
 import sys
 
+import numpy as np
+
 from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from sdfric_ros.bags.cdr import JointReader
+from sdfric_ros.bags.joint_reader import JointBatch, JointReader
 from sdfric_ros.core.diagnostics import LOOP_PARAMETERS, SETTING_KEYS, TEXT_PARAMETERS, from_text
 from sdfric_ros.core.errors import InputError
 from sdfric_ros.core.parameters import ControlParameters, DiskParameters, disk_from_mapping
@@ -61,6 +63,11 @@ MAX_THEORY_DELAY = 10
 STATE_BATCH = 256
 #: ... and at least this often [s] (steady clock), and before every status.
 STATE_FLUSH_PERIOD = 0.05
+
+
+def _finite(batch: JointBatch) -> bool:
+    return all(values is None or bool(np.isfinite(values).all())
+               for values in (batch.position, batch.velocity, batch.effort))
 
 
 class MonitorNode(ParameterizedNode):
@@ -201,17 +208,27 @@ class MonitorNode(ParameterizedNode):
             self.flush_states()
 
     def flush_states(self) -> None:
-        """Estimate the in-process states queued so far (in order)."""
+        """Estimate the in-process states queued so far (in order): in one numpy pass when they all share the
+        last state's layout, carry the joint's effort and are finite, else one by one (counted, warned)."""
         queued = self._queued
-        if queued:
-            self._queued = []
-            for data in queued:
-                self._on_state(data)
+        if not queued:
+            return
+        self._queued = []
+        # the first is read and checked as usual: its layout, if it passed, is the one the others must share
+        batch = self._reader.read_many(queued[1:]) if self._on_state(queued[0]) and len(queued) > 1 else None
+        if batch is not None and batch.effort is not None and _finite(batch):
+            n = len(batch.stamps_ns)
+            self.logic.update_many(batch.stamps_ns, batch.position, batch.velocity or [None] * n, batch.effort)
+            self.logic.command(batch.effort[-1], n)
+            return
+        for data in queued[1:]:
+            self._on_state(data)
 
-    def _on_state(self, data: bytes) -> None:
+    def _on_state(self, data: bytes) -> bool:
+        """One serialized state; False when it was dropped (counted and warned about)."""
         reading = self.joint_reading(data, self._reader, self.drops)
         if reading is None:
-            return
+            return False
         stamp, x, v, effort = reading
         self.logic.update(stamp, x, v, effort)
         if effort is not None:
@@ -220,6 +237,7 @@ class MonitorNode(ParameterizedNode):
             self.get_logger().info("the joint states carry no effort: listening to /effort_controller/commands")
             self._commands = self.create_subscription(Float64MultiArray, "/effort_controller/commands",
                                                       self._on_command, RELIABLE_ALL, raw=True)
+        return True
 
     def _on_command(self, data: bytes) -> None:
         u = self.command_value(data, self.command_drops)

@@ -13,6 +13,7 @@ import queue
 import threading
 from concurrent.futures import Future
 from dataclasses import dataclass
+from typing import Sequence
 
 from sdfric_ros.core.contracts import DECIDED_ENVELOPES
 from sdfric_ros.core.envelope import EnvelopeEstimate, EnvelopeEstimator
@@ -215,26 +216,37 @@ class MonitorLogic:
         arrived are counted in ``samples_missed`` (a reader that lagged too far behind the
         publisher's history loses samples silently in the middleware otherwise).
         """
-        if self.t0 is None:
-            self.t0 = stamp
-        if self.last_stamp is not None and stamp <= self.last_stamp:
-            self.out_of_order += 1  # repeated (re-sent) or older stamp: the estimator ignores it
-            return
-        if self.on_grid and self.last_stamp is not None:
-            tau_ns = self.control.sample_period * 1e9
-            self.samples_missed += max(0, round(stamp / tau_ns) - round(self.last_stamp / tau_ns) - 1)
-        self.last_stamp = stamp
-        self.last_x = x
-        t = (stamp - self.t0) * 1e-9
-        self.estimator.update(t, x)
-        if self.estimator.n_runs != self._runs:  # the estimator started a run (a reset in the data)
-            self._runs = self.estimator.n_runs
-            self.identifier.break_run()
-        self.identifier.update(t, x, v, effort)
+        self.update_many((stamp,), (x,), (v,), (effort,))
 
-    def command(self, u: float) -> None:
+    def update_many(self, stamps: Sequence[int], xs: Sequence[float], vs: Sequence[float | None],
+                    efforts: Sequence[float | None]) -> None:
+        """Feed samples in order, as :meth:`update` one by one (the composed monitor's batches)."""
+        estimator, identifier = self.estimator, self.identifier
+        feed, identify = estimator.update, identifier.update
+        tau_ns = self.control.sample_period * 1e9 if self.on_grid else 0.0
+        last = self.last_stamp
+        for stamp, x, v, effort in zip(stamps, xs, vs, efforts):
+            if self.t0 is None:
+                self.t0 = stamp
+            if last is not None:
+                if stamp <= last:
+                    self.out_of_order += 1  # repeated (re-sent) or older stamp: the estimator ignores it
+                    continue
+                if tau_ns:
+                    self.samples_missed += max(0, round(stamp / tau_ns) - round(last / tau_ns) - 1)
+            self.last_stamp = last = stamp
+            self.last_x = x
+            t = (stamp - self.t0) * 1e-9
+            feed(t, x)
+            if estimator.n_runs != self._runs:  # the estimator started a run (a reset in the data)
+                self._runs = estimator.n_runs
+                identifier.break_run()
+            identify(t, x, v, effort)
+
+    def command(self, u: float, count: int = 1) -> None:
+        """``count`` commands seen, the last of them ``u``."""
         self.last_command = u
-        self.n_commands += 1
+        self.n_commands += count
 
     def estimate(self) -> EnvelopeEstimate:
         return self.estimator.estimate()

@@ -20,7 +20,8 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from sdfric_ros.bags.cdr import JointReader, decode_command, decode_joint_state
+from sdfric_ros.bags.cdr import decode_command, decode_joint_state
+from sdfric_ros.bags.joint_reader import JointReader
 from sdfric_ros.core.config import read_ros_params_file
 from sdfric_ros.core.diagnostics import to_text
 from sdfric_ros.core.errors import InputError, UsageError
