@@ -240,3 +240,18 @@ def test_fit_map_refuses_fewer_than_three_amplitudes_in_the_package_error_family
     from sdfric_ros.core.halfcycle_fit import fit_map
     with pytest.raises(InputError, match="at least three amplitudes, got 2"):
         fit_map(np.array([0.4, 0.3]))
+
+
+def test_the_refinements_three_column_solve_is_numpys():
+    """The vertex fits solve their 3 x 3 normal equations by Cramer's rule: numpy's solution, None if singular."""
+    from sdfric_ros.core.halfcycles import _least_squares3, _solve3
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        u = np.sort(rng.uniform(-1.0, 1.0, rng.integers(3, 40)))
+        X = np.column_stack([u * u, u, np.ones_like(u)])
+        y = rng.normal(size=u.size)
+        coef, G = _least_squares3(X, y)
+        assert coef == pytest.approx(np.linalg.lstsq(X, y, rcond=None)[0], rel=1e-9, abs=1e-9)
+        g = rng.normal(size=3).tolist()
+        assert _solve3(G, g) == pytest.approx(np.linalg.solve(np.array(G), g), rel=1e-9, abs=1e-9)
+    assert _solve3([[1.0, 2.0, 3.0], [2.0, 4.0, 6.0], [0.0, 1.0, 1.0]], [1.0, 2.0, 3.0]) is None

@@ -127,6 +127,7 @@ class EnvelopeEstimator:
         self.rejected = 0  # out of order, repeated or non-finite
         self._last_t = -math.inf
         self._buffer: deque[tuple[float, float, int]] = deque(maxlen=BUFFER)
+        self._last_fit: tuple[tuple, object] | None = None  # (inputs, MapFit) of the last amplitude fit
         self._h: float | None = self.fixed_hysteresis
         self.finished: list[EnvelopeEstimate] = []
         self.n_runs = 0
@@ -428,7 +429,12 @@ class EnvelopeEstimator:
                 relative[-1] = run.final_error
         if run.at_rest and spread > 0.0 and amplitude_std > 0.0:
             relative[-1] = math.hypot(relative[-1], spread / amplitude_std)
-        fit = fit_map(a, amplitude_std=amplitude_std, relative_std=relative)
+        key = (a.tobytes(), relative.tobytes(), amplitude_std)  # the same amplitudes as the last estimate's:
+        if self._last_fit is not None and self._last_fit[0] == key:  # the same fit (diagnostics ask often)
+            fit = self._last_fit[1]
+        else:
+            fit = fit_map(a, amplitude_std=amplitude_std, relative_std=relative)
+            self._last_fit = (key, fit)
         # noise-free data (noise=0: an exact simulation) leave no doubt: the point estimate's class is the class
         return _from_fit(fit, common, exact=self.fixed_noise == 0.0)
 

@@ -148,21 +148,47 @@ class _Run:
     win_min: deque = field(default_factory=deque)
 
 
+def _solve3(G: list[list[float]], b: list[float]) -> list[float] | None:
+    """The solution of the 3 x 3 system ``G c = b`` (Cramer's rule), None when singular.
+
+    The refinements solve thousands of these normal equations of three columns scaled to [-1, 1] (well
+    conditioned): a few float operations, where ``numpy.linalg.lstsq`` spends tens of microseconds on each.
+    """
+    (a, b1, c), (d, e, f), (g, h, i) = G
+    co0, co1, co2 = e * i - f * h, f * g - d * i, d * h - e * g
+    det = a * co0 + b1 * co1 + c * co2
+    if not det or not math.isfinite(det):
+        return None
+    y0, y1, y2 = b
+    return [(y0 * co0 + b1 * (f * y2 - y1 * i) + c * (y1 * h - e * y2)) / det,
+            (a * (y1 * i - f * y2) + y0 * co1 + c * (d * y2 - y1 * g)) / det,
+            (a * (e * y2 - y1 * h) + b1 * (y1 * g - d * y2) + y0 * co2) / det]
+
+
+def _least_squares3(X: np.ndarray, y: np.ndarray) -> tuple[list[float], list[list[float]]] | None:
+    """The least-squares coefficients of the three columns of ``X`` and their normal matrix ``X'X``."""
+    G = (X.T @ X).tolist()
+    coef = _solve3(G, (X.T @ y).tolist())
+    return None if coef is None else (coef, G)
+
+
 def _vertex(ts: np.ndarray, xs: np.ndarray, kind: int) -> tuple[float, float, float, float] | None:
     """``(t, x, curvature, relative error)`` of the LS parabola's vertex when it is an extreme of ``kind`` inside
     the samples; the relative error is the vertex value's standard error over one sample's (independent errors)."""
     scale = max(float(np.max(np.abs(ts))), 1e-300)
     u = ts / scale
     V = np.column_stack([u * u, u, np.ones_like(u)])
-    (a2, a1, a0), *_ = np.linalg.lstsq(V, xs, rcond=None)
-    a2, a1, a0 = float(a2), float(a1), float(a0)
+    fit = _least_squares3(V, xs)
+    if fit is None:
+        return None
+    (a2, a1, a0), G = fit
     if kind * a2 >= 0.0:
         return None
     u_peak = -a1 / (2.0 * a2)
     if not u[0] <= u_peak <= u[-1]:
         return None
     return u_peak * scale, a0 - a1 * a1 / (4.0 * a2), a2 / (scale * scale), \
-        _value_error(V, np.array([u_peak * u_peak, u_peak, 1.0]))
+        _value_error(G, [u_peak * u_peak, u_peak, 1.0])
 
 
 def _buffer_window(buffer, start: float, end: float, first_index: int) -> tuple[np.ndarray, np.ndarray]:
@@ -196,12 +222,13 @@ def _rest_error(scale: float, quantum: float, n: int, floor: float) -> float:
     return max(floor, min(1.0, max(quantum / math.sqrt(12.0), 1.2533 * scale / math.sqrt(n)) / one))
 
 
-def _value_error(X: np.ndarray, g: np.ndarray) -> float:
-    """sqrt(g' (X'X)^-1 g): the standard error of the fitted ``g . coef`` over one sample's (1: no gain)."""
-    try:
-        var = float(g @ np.linalg.solve(X.T @ X, g))
-    except np.linalg.LinAlgError:
+def _value_error(G: list[list[float]], g: list[float]) -> float:
+    """sqrt(g' G^-1 g) for the normal matrix ``G = X'X``: the standard error of the fitted ``g . coef`` over one
+    sample's (1: no gain)."""
+    w = _solve3(G, g)
+    if w is None:
         return 1.0
+    var = g[0] * w[0] + g[1] * w[1] + g[2] * w[2]
     return math.sqrt(var) if 0.0 <= var < 1.0 else 1.0
 
 
@@ -223,11 +250,14 @@ def _kinked_vertex(ts: np.ndarray, xs: np.ndarray, kind: int, guess: float
         left = u < tc
         return np.column_stack([np.ones_like(u), np.where(left, d2, 0.0), np.where(left, 0.0, d2)])
 
-    def fit(tc: float) -> tuple[float, np.ndarray]:
+    def fit(tc: float) -> tuple[float, list[float], list[list[float]]]:
         X = design(tc)
-        coef, *_ = np.linalg.lstsq(X, xs, rcond=None)
-        res = xs - X @ coef
-        return float(res @ res), coef
+        solved = _least_squares3(X, xs)
+        if solved is None:
+            return math.inf, [0.0, 0.0, 0.0], [[0.0] * 3] * 3
+        coef, G = solved
+        res = xs - X @ np.array(coef)
+        return float(res @ res), coef, G
 
     inner = np.sort(u)
     lo, hi = float(inner[1]), float(inner[-2])
@@ -247,10 +277,10 @@ def _kinked_vertex(ts: np.ndarray, xs: np.ndarray, kind: int, guess: float
             d = a + golden * (b - a)
             fd = fit(d)[0]
     tc = 0.5 * (a + b)
-    _, coef = fit(tc)
-    if kind * coef[1] >= 0.0 or kind * coef[2] >= 0.0:  # not an extreme of that kind on both sides
+    sse, coef, G = fit(tc)
+    if not math.isfinite(sse) or kind * coef[1] >= 0.0 or kind * coef[2] >= 0.0:  # not that kind on both sides
         return None
-    return tc * scale, float(coef[0]), _value_error(design(tc), np.array([1.0, 0.0, 0.0]))
+    return tc * scale, float(coef[0]), _value_error(G, [1.0, 0.0, 0.0])
 
 
 def _from_fit(fit: MapFit, common: dict, exact: bool = False) -> EnvelopeEstimate:

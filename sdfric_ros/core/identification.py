@@ -94,11 +94,31 @@ class _Equations:
     """Normal equations of the chunk equations under one reading of the torque between samples."""
 
     def __init__(self) -> None:
-        self.AtA = np.zeros((3, 3))
-        self.Aty = np.zeros(3)
-        self.yty = 0.0
+        # the sums of the normal equations as floats (a closed chunk adds a few products: numpy's small-array
+        # calls would cost more than the products): AtA's upper triangle 00 01 02 11 12 22, Aty, yty
+        self.sums = [0.0] * 10
         self.n = 0
         self.chunk: list[float] | None = None  # [dv, dx, s dt, integral of u, intervals]
+
+    @property
+    def AtA(self) -> np.ndarray:
+        s = self.sums
+        return np.array([[s[0], s[1], s[2]], [s[1], s[3], s[4]], [s[2], s[4], s[5]]])
+
+    @property
+    def Aty(self) -> np.ndarray:
+        return np.array(self.sums[6:9])
+
+    @property
+    def yty(self) -> float:
+        return self.sums[9]
+
+    def state(self) -> tuple:
+        """What :meth:`restore` puts back (the sums, the count and the open chunk)."""
+        return list(self.sums), self.n, self.chunk and list(self.chunk)
+
+    def restore(self, state: tuple) -> None:
+        self.sums, self.n, self.chunk = state
 
     def add_interval(self, dv: float, dx: float, sdt: float, torque: float | None, dt: float) -> None:
         if torque is None:
@@ -121,24 +141,32 @@ class _Equations:
         if c is None:
             return
         T = abs(c[2])
-        row = np.array([c[0] / T, c[1] / T, c[2] / T])
-        y = c[3] / T
-        self.AtA += np.outer(row, row)
-        self.Aty += row * y
-        self.yty += y * y
+        r0, r1, r2, y = c[0] / T, c[1] / T, c[2] / T, c[3] / T
+        s = self.sums
+        s[0] += r0 * r0
+        s[1] += r0 * r1
+        s[2] += r0 * r2
+        s[3] += r1 * r1
+        s[4] += r1 * r2
+        s[5] += r2 * r2
+        s[6] += r0 * y
+        s[7] += r1 * y
+        s[8] += r2 * y
+        s[9] += y * y
         self.n += 1
 
     def solve(self) -> tuple[np.ndarray, np.ndarray, float] | None:
         """theta, the inverse of the normal matrix and the residual variance (None when singular or too few)."""
         if self.n < MIN_INTERVALS:
             return None
-        scale = np.sqrt(np.maximum(np.diag(self.AtA), 1e-300))
+        AtA, Aty = self.AtA, self.Aty
+        scale = np.sqrt(np.maximum(np.diag(AtA), 1e-300))
         try:
-            inv = np.linalg.inv(self.AtA / np.outer(scale, scale))
+            inv = np.linalg.inv(AtA / np.outer(scale, scale))
         except np.linalg.LinAlgError:
             return None
-        theta = inv @ (self.Aty / scale) / scale
-        rss = max(self.yty - 2.0 * float(theta @ self.Aty) + float(theta @ self.AtA @ theta), 0.0)
+        theta = inv @ (Aty / scale) / scale
+        rss = max(self.yty - 2.0 * float(theta @ Aty) + float(theta @ AtA @ theta), 0.0)
         return theta, inv / np.outer(scale, scale), rss / (self.n - 3)
 
 
@@ -240,10 +268,10 @@ class Identifier:
         pending = {name: eq.n + (eq.chunk is not None) for name, eq in self.equations.items()}
         solved = {}
         for name, eq in self.equations.items():
-            saved = (eq.AtA.copy(), eq.Aty.copy(), eq.yty, eq.n, eq.chunk and list(eq.chunk))
+            saved = eq.state()
             eq.close()  # the open chunk counts too (put back after: more samples may extend it)
             sol = eq.solve()
-            eq.AtA, eq.Aty, eq.yty, eq.n, eq.chunk = saved
+            eq.restore(saved)
             if sol is not None:
                 solved[name] = (pending[name], sol)
         if not solved:

@@ -267,7 +267,9 @@ def margins(disk: DiskParameters, control: ControlParameters, first_amplitude: f
     ----------
     disk, control : DiskParameters, ControlParameters
     first_amplitude : float
-        A_0 [rad] (its sign is ignored; rounded to 4 significant digits, the results being cached).
+        A_0 [rad] (its sign is ignored).  It and the disk's parameters are rounded to 4 significant digits, the
+        results being cached: an identified disk that changes only beyond them (every diagnostics period of a
+        monitor) is not worked out again.
     velocity_amplitude : float, optional
         The describing function's V [rad/s]; None or 0: ``df_stable`` is None.
 
@@ -285,7 +287,14 @@ def margins(disk: DiskParameters, control: ControlParameters, first_amplitude: f
     >>> round(m["kp_over_kp_max"], 3), round(m["kp_over_kp_cr"], 3), m["df_stable"], str(m["envelope"])
     (4.998, 0.981, True, 'concave')
     """
-    return Margins(_margins(disk, control, float(f"{abs(float(first_amplitude)):.4g}"), velocity_amplitude))
+    rounded = DiskParameters(_significant(disk.inertia), _significant(disk.viscous_damping),
+                             _significant(disk.coulomb_friction),
+                             _significant(disk.static_friction) if disk.has_stiction else None)
+    return Margins(_margins(rounded, control, _significant(abs(float(first_amplitude))), velocity_amplitude))
+
+
+def _significant(value: float) -> float:
+    return float(f"{value:.4g}")
 
 
 @lru_cache(maxsize=32)
