@@ -40,31 +40,37 @@ def test_sigint_and_sigterm_stop_every_node_within_a_second_under_load(tmp_path)
     _check_stops(stops)
 
 
-def _check_stops(stops, gone_within: float = 1.0) -> None:
-    """Every node's own code ended within 1 s of the signal (issue 9) and the process was gone within
-    ``gone_within``; clean, with status 0; the median well under a second.
+#: The process itself must be gone within this [s]: the kernel's teardown of its address space comes after
+#: the node's own end and has taken up to 4.2 s under load (below), which no code of the node can shorten.
+GONE_WITHIN = 10.0
+
+
+def _check_stops(stops) -> None:
+    """Every node's own code ended within 1 s of the signal (issue 9), and the process was gone within
+    :data:`GONE_WITHIN`; clean, with status 0; the median well under a second.
 
     Measured through a pidfd (the exit itself, not a polling sleep): with two more busy processes outside the
-    test, 24 traced stops took 41-165 ms (``sdfric bench signals`` runs 120 of them).
+    test, 24 traced stops took 41-165 ms (``sdfric bench signals`` runs 120 of them).  Traced under two busy
+    processes (458 realtime controller stops in 4 runs; ``harness.leader_exited``): the code always ended
+    within 0.24 s, but 7 times the process was gone only after 0.67-2.05 s -- its main thread a zombie, its
+    last thread in uninterruptible sleep in the kernel's teardown of the address space (a lock wait in
+    ``unlink_anon_vmas`` / ``unlink_file_vma_batch_process``; kcompactd was running in the one case watched);
+    once (a sim-mode monitor, ``sdfric bench signals``, 2026-12-14) gone after 4.23 s, its own end 0.05 s.
     """
     for s in stops:
         assert s.exit_seconds < 1.0, (s.node, s.signal, s.time_mode, s.exit_seconds)
-        assert s.seconds < gone_within, (s.node, s.signal, s.time_mode, s.exit_seconds, s.seconds)
+        assert s.seconds < GONE_WITHIN, (s.node, s.signal, s.time_mode, s.exit_seconds, s.seconds)
         assert s.returncode == 0, (s.node, s.signal, s.log[-1000:])
         assert s.clean, (s.node, s.signal, s.log[-1000:])
     assert statistics.median(s.seconds for s in stops) < 0.5, sorted(round(s.seconds, 3) for s in stops)
 
 
 def test_signals_stop_every_node_in_realtime_mode(tmp_path):
-    """Realtime: each node's own code ends within 1 s too; the process is allowed 2 s to be gone.  Traced under
-    two busy processes (458 realtime controller stops in 4 runs; ``harness.leader_exited``): the code always
-    ended within 0.24 s, but 7 times the process was gone only after 0.67-2.05 s -- its main thread a zombie,
-    its last thread in uninterruptible sleep in the kernel's teardown of the address space (a lock wait in
-    ``unlink_anon_vmas`` / ``unlink_file_vma_batch_process``; kcompactd was running in the one case watched)."""
+    """Realtime: each node's own code ends within 1 s too (see :func:`_check_stops`)."""
     with harness.CpuLoad(2):
         stops = harness.signal_stops([CONFIG / "sdfric.yaml"], 1, log_dir=tmp_path, time_mode="realtime")
     assert len(stops) == 6
-    _check_stops(stops, gone_within=2.0)
+    _check_stops(stops)
 
 
 def _run(*argv: str, env: dict | None = None, timeout: float = 120) -> subprocess.CompletedProcess:
