@@ -52,6 +52,7 @@ from sdfric_ros.ros.logic import DropCounter
 from sdfric_ros.ros.monitor_logic import MonitorLogic
 from sdfric_ros.ros.node import ERROR, OK, WARN, ParameterizedNode, diagnostic_array, startup_checks, status
 from sdfric_ros.ros.params import MONITOR
+from sdfric_ros.ros.polled import PolledSubscription
 from sdfric_ros.ros.recorder import BagRecorder
 from sdfric_ros.ros.runtime import RELIABLE, RELIABLE_ALL, run
 
@@ -61,8 +62,9 @@ __all__ = ["MonitorNode", "MAX_THEORY_DELAY", "STATE_BATCH", "STATE_FLUSH_PERIOD
 MAX_THEORY_DELAY = 10
 #: In-process states (``composed``) are estimated in batches of this many ...
 STATE_BATCH = 256
-#: ... and at least this often [s] (steady clock), and before every status.
-STATE_FLUSH_PERIOD = 0.05
+#: ... and at least this often [s] (steady clock), and before every status; the states of another process
+#: are taken from the middleware this often (at most 5,000 wait there: 250,000 states/s).
+STATE_FLUSH_PERIOD = 0.02
 
 
 def _finite(batch: JointBatch) -> bool:
@@ -73,15 +75,18 @@ def _finite(batch: JointBatch) -> bool:
 class MonitorNode(ParameterizedNode):
     """Envelope estimation and theory for one joint.
 
+    The ``/joint_states`` subscription is polled (:class:`~sdfric_ros.ros.polled.PolledSubscription`): the
+    states wait in the middleware and a timer takes them every :data:`STATE_FLUSH_PERIOD` s (and before every
+    status and every change of the theory), so the monitor's process needs no wake-up and no callback per
+    sample -- on 2 cores that gives the plant and the controller back about a tenth of the loop's rate.
     ``in_process_states``: the states come from a plant in this process (:meth:`take_state`, the
-    ``composed`` executable) instead of a ``/joint_states`` subscription -- the same bytes in the same order,
-    estimated in batches of :data:`STATE_BATCH` (at least every :data:`STATE_FLUSH_PERIOD` s and before
-    every status), which costs the loop a third of what one more reader and a callback per sample do.
+    ``composed`` executable) instead -- the same bytes in the same order, estimated in batches of
+    :data:`STATE_BATCH` (at least every :data:`STATE_FLUSH_PERIOD` s and before every status), which costs the
+    loop a third of what one more reader and a callback per sample do.
     """
 
     def __init__(self, *, in_process_states: bool = False) -> None:
         super().__init__("monitor", MONITOR)
-        self._queued: list[bytes] | None = [] if in_process_states else None  # in-process states not yet estimated
         self.apply_sim_time()
         self.joint = self.p("joint_name")
         self._reader = JointReader(self.joint)
@@ -99,10 +104,12 @@ class MonitorNode(ParameterizedNode):
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE)
         if self.controller_node or self.plant_node:  # the theory follows the controller's gains, the plant's delay
             self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, RELIABLE)
-        if in_process_states:
-            self.create_timer(STATE_FLUSH_PERIOD, self.flush_states, clock=self.steady)
-        else:
-            self.create_subscription(JointState, "/joint_states", self._on_state, RELIABLE_ALL, raw=True)
+        # states are estimated in batches, from a timer: the plant in this process queues them (composed), or
+        # they wait in the middleware for the timer to take them -- no wake-up and no callback per sample
+        self._states = None if in_process_states else PolledSubscription(self, JointState, "/joint_states",
+                                                                         RELIABLE_ALL, self._on_state)
+        self._queued = []  # states not yet estimated
+        self.create_timer(STATE_FLUSH_PERIOD, self.flush_states, clock=self.steady)
         # the applied torque comes with each state (JointState effort: the plant's, ros2_control's); only for a
         # driver without it does the monitor listen to the commands
         self._commands = None
@@ -208,9 +215,12 @@ class MonitorNode(ParameterizedNode):
             self.flush_states()
 
     def flush_states(self) -> None:
-        """Estimate the in-process states queued so far (in order): in one numpy pass when they all share the
-        last state's layout, carry the joint's effort and are finite, else one by one (counted, warned)."""
+        """Estimate the states queued so far or waiting in the middleware (in order): in one numpy pass when
+        they all share the first state's layout, carry the joint's effort and are finite, else one by one
+        (counted, warned)."""
         queued = self._queued
+        if self._states is not None:
+            queued.extend(self._states.take_all())
         if not queued:
             return
         self._queued = []
@@ -299,6 +309,12 @@ class MonitorNode(ParameterizedNode):
         if self.recorder is not None:
             self.recorder.record("/diagnostics", msg)  # the spin loop has ended: write it ourselves
             self.recorder.close()
+
+    def destroy_node(self) -> None:
+        if self._states is not None:
+            self._states.destroy()
+            self._states = None
+        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

@@ -170,6 +170,8 @@ class MonitorLogic:
         self.theory_error = None
         if cheap_theory(disk, control):
             self._theory = theory(disk, control, x0, velocity_amplitude)
+            # the first status's margins (cached): worked out now, not in the middle of the transient
+            margins(disk, control, x0, velocity_amplitude)
         else:
             self._theory = None
             self._slow(("theory", disk, control, x0, velocity_amplitude),
