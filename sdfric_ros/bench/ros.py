@@ -19,6 +19,9 @@ from sdfric_ros.ros.echo import ping_pong
 __all__ = ["bench_ros", "lockstep_rate"]
 
 DURATION = 6.0  # point A: 3001 samples
+#: The columns: the lockstep (three processes), the raw two-process ping-pongs (bytes, objects), the serialized one
+#: with a third process reading every ping, the composed lockstep, the raw in-process ping-pongs.
+KEYS = ("three", "raw2", "raw2_objects", "raw3", "composed", "raw1", "raw1_objects")
 
 
 def lockstep_rate(tmp: str, *, composed: bool) -> float:
@@ -32,11 +35,11 @@ def lockstep_rate(tmp: str, *, composed: bool) -> float:
 
 
 def _rows(repeat: int, tmp: str) -> dict[str, list[float]]:
-    rows: dict[str, list[float]] = {k: [] for k in ("three", "raw2", "raw2_objects", "composed", "raw1",
-                                                    "raw1_objects")}
+    rows: dict[str, list[float]] = {k: [] for k in KEYS}
     for _ in range(max(1, repeat)):
         rows["raw2"].append(ping_pong(3000, log_dir=tmp))
         rows["raw2_objects"].append(ping_pong(3000, objects=True, log_dir=tmp))
+        rows["raw3"].append(ping_pong(3000, listener=True, log_dir=tmp))
         rows["three"].append(lockstep_rate(tmp, composed=False))
         rows["raw1"].append(ping_pong(10000, in_process=True, log_dir=tmp))
         rows["raw1_objects"].append(ping_pong(10000, in_process=True, objects=True, log_dir=tmp))
@@ -48,6 +51,32 @@ def _ratio_range(num: list[float], den: list[float]) -> str:
     """The per-run ratios num/den: their median and range, in %."""
     ratios = [100.0 * a / b for a, b in zip(num, den)]
     return f"median {statistics.median(ratios):.0f} % (range {min(ratios):.0f}-{max(ratios):.0f} %)"
+
+
+def _lockstep_lines(rows: dict[str, list[float]], med: dict[str, float]) -> list[str]:
+    """The lockstep table and its ratios."""
+    lines = ["| run | three processes | raw 2-process, bytes | raw 2-process, objects | raw 3-process, bytes | "
+             "composed | raw in-process, bytes | raw in-process, objects |",
+             "|---|---|---|---|---|---|---|---|"]
+    for i in range(len(rows["three"])):
+        lines.append(f"| {i + 1} | " + " | ".join(f"{rows[k][i]:.0f}" for k in KEYS) + " |")
+    lines.append("| median | " + " | ".join(f"{med[k]:.0f}" for k in KEYS) + " |")
+    return lines + [
+        "",
+        "Ratios of the medians (targets of issue 9: three processes >= 75 % of the raw two-process "
+        "ping-pong; composed >= 2x the three processes and >= 60 % of the raw in-process ping-pong):",
+        "",
+        f"- three processes / raw 2-process: {100 * med['three'] / med['raw2_objects']:.0f} % of the rclpy-object "
+        f"ping-pong, {100 * med['three'] / med['raw2']:.0f} % of the serialized one;",
+        f"- per run (the rates of a run are measured back to back, so the host's drift cancels in part): three "
+        f"processes / raw 2-process serialized {_ratio_range(rows['three'], rows['raw2'])}, rclpy objects "
+        f"{_ratio_range(rows['three'], rows['raw2_objects'])};",
+        f"- a third process reading the pings: raw 3-process / raw 2-process serialized "
+        f"{_ratio_range(rows['raw3'], rows['raw2'])}; three processes / raw 3-process "
+        f"{_ratio_range(rows['three'], rows['raw3'])};",
+        f"- composed / three processes: {med['composed'] / med['three']:.2f}x;",
+        f"- composed / raw in-process: {100 * med['composed'] / med['raw1_objects']:.0f} % of the rclpy-object "
+        f"ping-pong, {100 * med['composed'] / med['raw1']:.0f} % of the serialized one."]
 
 
 def bench_ros(repeat: int) -> str:
@@ -72,29 +101,12 @@ def bench_ros(repeat: int) -> str:
         "executor. Raw: a ping node publishes a JointState, an echo answers with a Float64MultiArray, the pong's "
         "callback sends the next ping (the floor of one lockstep step) -- with serialized bytes, as the nodes "
         "send them, and with rclpy message objects, as a plain rclpy node does; in two processes, or both nodes "
-        "on one executor in one process.",
+        "on one executor in one process. *Raw 3-process*: the serialized two-process ping-pong with a third "
+        "process reading every ping (polled, as the monitor reads the states): what one more reader of the "
+        "states costs a round trip on two cores.",
         "",
-        "| run | three processes | raw 2-process, bytes | raw 2-process, objects | composed | "
-        "raw in-process, bytes | raw in-process, objects |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    keys = ("three", "raw2", "raw2_objects", "composed", "raw1", "raw1_objects")
-    for i in range(len(rows["three"])):
-        lines.append(f"| {i + 1} | " + " | ".join(f"{rows[k][i]:.0f}" for k in keys) + " |")
-    lines.append("| median | " + " | ".join(f"{med[k]:.0f}" for k in keys) + " |")
-    lines += ["",
-              "Ratios of the medians (targets of issue 9: three processes >= 75 % of the raw two-process "
-              "ping-pong; composed >= 2x the three processes and >= 60 % of the raw in-process ping-pong):",
-              "",
-              f"- three processes / raw 2-process: {100 * med['three'] / med['raw2_objects']:.0f} % of the rclpy-object "
-              f"ping-pong, {100 * med['three'] / med['raw2']:.0f} % of the serialized one;",
-              f"- per run (the rates of a run are measured back to back, so the host's drift cancels in part): three "
-              f"processes / raw 2-process serialized {_ratio_range(rows['three'], rows['raw2'])}, rclpy objects "
-              f"{_ratio_range(rows['three'], rows['raw2_objects'])};",
-              f"- composed / three processes: {med['composed'] / med['three']:.2f}x;",
-              f"- composed / raw in-process: {100 * med['composed'] / med['raw1_objects']:.0f} % of the rclpy-object "
-              f"ping-pong, {100 * med['composed'] / med['raw1']:.0f} % of the serialized one.",
-              "",
+        *_lockstep_lines(rows, med),
+        "",
               "Realtime mode (plant + controller + monitor; the controller's last status after 3 s of wall time "
               "from its first command; wall-clock timer at tau; plant publish_period 0.5 ms; late = period > "
               "1.5 tau; missed = ticks that should have happened in late periods; stale = the state used was "

@@ -44,11 +44,25 @@ def _echo_node(objects: bool, context=None):
     return node
 
 
+def _listener_node(context=None):
+    """A third process's reader of every ping, polled as the monitor polls ``/joint_states``."""
+    import rclpy
+    from sensor_msgs.msg import JointState
+
+    from sdfric_ros.ros.polled import PolledSubscription
+    from sdfric_ros.ros.runtime import RELIABLE_ALL
+    node = rclpy.create_node("sdfric_listener", context=context)
+    pings = PolledSubscription(node, JointState, PING, RELIABLE_ALL, lambda data: None)
+    node.create_timer(0.02, pings.take_all)
+    return node
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     from sdfric_ros.ros.runtime import run
     args = list(sys.argv if argv is None else argv)
-    objects = "--objects" in args
-    return run("sdfric_echo", lambda a: _echo_node(objects), [a for a in args if a != "--objects"])
+    objects, listener = "--objects" in args, "--listen" in args
+    make = _listener_node if listener else (lambda: _echo_node(objects))
+    return run("sdfric_echo", lambda a: make(), [a for a in args if a not in ("--objects", "--listen")])
 
 
 class _Ping:
@@ -97,16 +111,20 @@ class _Ping:
             self.done.set_result(True)
 
 
-def ping_pong(n: int, *, in_process: bool = False, objects: bool = False, log_dir: str | Path,
-              timeout: float = 120.0) -> float:
-    """Round trips per second: ping (JointState) -> echo -> pong (Float64MultiArray) -> the next ping."""
+def ping_pong(n: int, *, in_process: bool = False, objects: bool = False, listener: bool = False,
+              log_dir: str | Path, timeout: float = 120.0) -> float:
+    """Round trips per second: ping (JointState) -> echo -> pong (Float64MultiArray) -> the next ping.
+
+    ``listener``: a third process reads every ping too (polled, as the monitor reads the states), matched
+    before the first timed ping -- what a second reader of the states costs the round trip.
+    """
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
     from sdfric_ros.ros import harness
     from sdfric_ros.ros.runtime import make_executor
     with harness.allocate_domain() as domain:
-        proc = None
+        proc = listening = None
         context = rclpy.Context()
         rclpy.init(context=context, domain_id=domain.id, signal_handler_options=SignalHandlerOptions.NO)
         executor = make_executor(context)
@@ -117,13 +135,19 @@ def ping_pong(n: int, *, in_process: bool = False, objects: bool = False, log_di
             else:
                 argv = [sys.executable, "-m", "sdfric_ros.ros.echo", *(["--objects"] if objects else [])]
                 proc = harness.start("echo", argv, harness.ros_env(domain.id), Path(log_dir))
+            if listener:
+                listening = harness.start("listener", [sys.executable, "-m", "sdfric_ros.ros.echo", "--listen"],
+                                          harness.ros_env(domain.id), Path(log_dir))
+            readers = 1 + int(listener)
             ping = _Ping(context, n, objects)
             nodes.append(ping.node)
             for node in nodes:
                 executor.add_node(node)
             deadline = time.monotonic() + timeout
-            while not ping.warm:  # until both directions are matched and one message went round
-                if time.monotonic() > deadline or (proc is not None and proc.popen.poll() is not None):
+            # until both directions (and the listener) are matched and one message went round
+            while not ping.warm or ping.pub.get_subscription_count() < readers:
+                if time.monotonic() > deadline or any(p is not None and p.popen.poll() is not None
+                                                      for p in (proc, listening)):
                     raise RuntimeError("the echo did not answer: " + (proc.output()[-300:] if proc else ""))
                 if ping.pub.get_subscription_count():
                     ping.send_warm_up()
@@ -139,8 +163,9 @@ def ping_pong(n: int, *, in_process: bool = False, objects: bool = False, log_di
             for node in nodes:
                 node.destroy_node()
             rclpy.shutdown(context=context)
-            if proc is not None:
-                proc.terminate()
+            for p in (proc, listening):
+                if p is not None:
+                    p.terminate()
 
 
 if __name__ == "__main__":  # pragma: no cover
