@@ -206,6 +206,24 @@ def test_a_local_cluster_of_two_workers_equals_the_in_process_sweep(tmp_path):
     assert again.computed == 0 and again.skipped == report.computed
 
 
+def test_a_local_cluster_leaves_port_8787_to_others_and_stderr_quiet(tmp_path):
+    """Another Dask cluster (or anything) on 8787: the sweep's scheduler takes a free loopback port, silently."""
+    import socket
+    holder = socket.socket()
+    try:
+        holder.bind(("0.0.0.0", 8787))
+        holder.listen()
+    except OSError:
+        pass  # someone else has it: the same situation
+    try:
+        out = subprocess.run([str(BIN / "sdfric"), "sweep", str(_write(tmp_path, SMALL)), "--workers", "1",
+                              "--out", str(tmp_path / "s.zarr")], capture_output=True, text=True, timeout=300)
+    finally:
+        holder.close()
+    assert out.returncode == 0, out.stderr
+    assert "in use" not in out.stderr and "Warning" not in out.stderr, out.stderr
+
+
 def _cluster(tmp_path: Path, workers: int = 2) -> tuple[Path, list[subprocess.Popen]]:
     """A real ``dask scheduler`` and ``dask worker`` processes on localhost (ended by PID by the caller)."""
     sched_file = tmp_path / "scheduler.json"

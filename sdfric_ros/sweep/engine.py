@@ -16,16 +16,22 @@ from __future__ import annotations
 
 import logging
 import os
+import signal
+import threading
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Iterator
 
 from sdfric_ros.sweep import store
 from sdfric_ros.sweep.blocks import BlockPlan, compute_block, plan_blocks
 from sdfric_ros.sweep.spec import SpecError, SweepSpec
 
 __all__ = ["SweepReport", "run_sweep", "run_block", "run_in_process", "connect"]
+
+#: Loggers raised to CRITICAL while an interrupted sweep closes its client and cluster.
+TEARDOWN_LOGGERS = ("distributed", "tornado", "asyncio")
 
 
 @dataclass(frozen=True)
@@ -101,7 +107,9 @@ def connect(scheduler: str | None, workers: int | None):
     from distributed import Client, LocalCluster
     if scheduler is None:
         n = workers or os.cpu_count() or 1
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+        # dashboard_address=None still binds 0.0.0.0:8787 (the scheduler's HTTP routes) and warns on stderr
+        # when another cluster has it: a free port on the loopback instead
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address="127.0.0.1:0",
                                silence_logs=logging.ERROR)
         return Client(cluster), cluster
     try:
@@ -127,29 +135,85 @@ def run_sweep(spec: SweepSpec, path: str | Path, *, scheduler: str | None = None
     KeyboardInterrupt
         Passed on after the client (and an own LocalCluster) is closed; the finished blocks stay written.
     """
-    from distributed import as_completed
     path = str(Path(path).absolute())
     plan, todo = _unfinished(spec, path)
     t0 = time.perf_counter()
     if not todo:
         return SweepReport(plan.n_blocks, plan.n_blocks, 0, 0.0, 0, plan.chunks)
-    client, cluster = connect(scheduler, workers)
-    startup = time.perf_counter() - t0
-    try:
-        n_workers = len(client.scheduler_info(n_workers=-1).get("workers", {}))
-        spec_f, plan_f = client.scatter([spec, plan], broadcast=True)
-        futures = [client.submit(run_block, spec_f, plan_f, b, path, key=f"sdfric-block-{spec.digest()}-{b}",
-                                 pure=False, retries=2) for b in todo]
-        work = 0.0
-        for k, future in enumerate(as_completed(futures)):
-            work += future.result()[1]
-            if progress is not None:
-                progress((k + 1) / len(todo))
-        seconds = time.perf_counter() - t0
-        peaks = tuple(sorted(client.run(_peak_rss).values()))
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+    with _interrupt_request() as interrupted:
+        client, cluster = connect(scheduler, workers)
+        startup = time.perf_counter() - t0
+        levels: dict[str, int] = {}  # of the loggers silenced for an interrupted sweep's teardown
+        try:
+            n_workers = len(client.scheduler_info(n_workers=-1).get("workers", {}))
+            spec_f, plan_f = client.scatter([spec, plan], broadcast=True)
+            futures = [client.submit(run_block, spec_f, plan_f, b, path, key=f"sdfric-block-{spec.digest()}-{b}",
+                                     pure=False, retries=2) for b in todo]
+            work = _collect(futures, interrupted, progress)
+            seconds = time.perf_counter() - t0
+            peaks = tuple(sorted(client.run(_peak_rss).values()))
+        except KeyboardInterrupt:
+            levels = _silence(TEARDOWN_LOGGERS)  # the blocks in flight are dropped: their errors are expected
+            raise
+        finally:
+            try:
+                client.close()
+                if cluster is not None:
+                    cluster.close()
+            finally:
+                for name, level in levels.items():
+                    logging.getLogger(name).setLevel(level)
     return SweepReport(plan.n_blocks, plan.n_blocks - len(todo), len(todo), seconds, n_workers, plan.chunks, work,
                        peaks, startup)
+
+
+@contextmanager
+def _interrupt_request() -> Iterator[threading.Event]:
+    """SIGINT only *sets* the returned event while the sweep runs (in the main thread).
+
+    A KeyboardInterrupt raised inside distributed's ``sync`` (a ``future.result()``, a scatter) can reach
+    its loop thread before the future exists: tornado then logs a traceback ("Exception in callback ...
+    sync.<locals>.cancel").  Here the interrupt is raised by the sweep's own loop instead, between
+    completions, and a second Ctrl-C during the clean-up is ignored.
+    """
+    interrupted = threading.Event()
+    if threading.current_thread() is not threading.main_thread():
+        yield interrupted
+        return
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: interrupted.set())
+    try:
+        yield interrupted
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _silence(names: tuple[str, ...]) -> dict[str, int]:
+    """Raise these loggers to CRITICAL; their levels before."""
+    levels = {}
+    for name in names:
+        logger = logging.getLogger(name)
+        levels[name] = logger.level
+        logger.setLevel(logging.CRITICAL)
+    return levels
+
+
+def _collect(futures: list, interrupted: threading.Event, progress: Callable[[float], None] | None) -> float:
+    """Wait for every block; the seconds they took on their workers.  KeyboardInterrupt once ``interrupted``
+    is set (checked at least every 50 ms)."""
+    from distributed import as_completed
+    if interrupted.is_set():
+        raise KeyboardInterrupt
+    done, work = 0, 0.0
+    pending = as_completed(futures)
+    while not pending.is_empty():
+        batch = pending.next_batch(block=False)
+        if not batch:
+            interrupted.wait(0.05)
+        if interrupted.is_set():
+            raise KeyboardInterrupt
+        for future in batch:
+            work += future.result()[1]  # a task's error is raised here
+            done += 1
+            if progress is not None:
+                progress(done / len(futures))
+    return work
