@@ -224,6 +224,26 @@ def test_a_local_cluster_leaves_port_8787_to_others_and_stderr_quiet(tmp_path):
     assert "in use" not in out.stderr and "Warning" not in out.stderr, out.stderr
 
 
+def _sigint_disposition() -> str:
+    return str(signal.getsignal(signal.SIGINT))
+
+
+def test_the_local_clusters_workers_ignore_sigint_also_after_a_restart():
+    """A terminal's Ctrl-C reaches the workers too: they leave it to the client (no traceback from them)."""
+    from sdfric_ros.sweep.engine import connect
+    before = signal.getsignal(signal.SIGINT)
+    client, cluster = connect(None, 1)
+    try:
+        assert signal.getsignal(signal.SIGINT) is before  # the client's own handling is back
+        ignored = str(signal.SIG_IGN)
+        assert set(client.run(_sigint_disposition).values()) == {ignored}
+        client.restart()  # a new worker process, spawned while the client handles SIGINT itself
+        assert set(client.run(_sigint_disposition).values()) == {ignored}
+    finally:
+        client.close()
+        cluster.close()
+
+
 def _cluster(tmp_path: Path, workers: int = 2) -> tuple[Path, list[subprocess.Popen]]:
     """A real ``dask scheduler`` and ``dask worker`` processes on localhost (ended by PID by the caller)."""
     sched_file = tmp_path / "scheduler.json"
@@ -292,10 +312,11 @@ def test_an_interrupted_sweep_resumes_and_ends_equal_to_an_uninterrupted_one(tmp
     spec_path = _write(tmp_path, LONG)
     store = tmp_path / "resumed.zarr"
     command = [str(BIN / "sdfric"), "sweep", str(spec_path), "--workers", "2", "--out", str(store)]
-    first = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    first = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                             start_new_session=True)
     total = plan_blocks(load_spec(spec_path)).n_blocks
     _wait(lambda: _finished_chunks(store) >= 2, 120, "the first finished blocks", [first])
-    first.send_signal(signal.SIGINT)
+    os.killpg(first.pid, signal.SIGINT)  # as a terminal's Ctrl-C: to the whole group, the workers too
     out, err = first.communicate(timeout=60)
     assert first.returncode == 130, (out, err)
     assert "interrupted" in err and "Traceback" not in err and err.count("\n") == 1

@@ -109,8 +109,10 @@ def connect(scheduler: str | None, workers: int | None):
         n = workers or os.cpu_count() or 1
         # dashboard_address=None still binds 0.0.0.0:8787 (the scheduler's HTTP routes) and warns on stderr
         # when another cluster has it: a free port on the loopback instead
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address="127.0.0.1:0",
-                               silence_logs=logging.ERROR)
+        with _sigint_ignored():  # its workers ignore a terminal's Ctrl-C (sweep/worker_setup.py)
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                   dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR,
+                                   preload=["sdfric_ros.sweep.worker_setup"])
         return Client(cluster), cluster
     try:
         if scheduler.startswith(("tcp://", "tls://", "inproc://", "ucx://")):
@@ -183,6 +185,21 @@ def _interrupt_request() -> Iterator[threading.Event]:
     previous = signal.signal(signal.SIGINT, lambda signum, frame: interrupted.set())
     try:
         yield interrupted
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+@contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """SIGINT ignored meanwhile (main thread only): the worker processes spawned now inherit the ignored
+    signal, so a terminal's Ctrl-C, sent to the whole process group, reaches only this process, which closes
+    the cluster, and no worker prints a traceback.  A Ctrl-C while the cluster starts is lost."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
     finally:
         signal.signal(signal.SIGINT, previous)
 
