@@ -53,9 +53,10 @@ def test_a_polled_subscription_is_never_called_back_and_takes_every_message_in_o
         assert called_back == []
         assert polled.take_all() == []
     finally:
+        executor.shutdown()  # the nodes' order (ros/runtime.run): the executor first
         polled.destroy()
         assert not polled.polled and polled.take_all() == []
-        executor.shutdown()
+        assert list(reader_node.subscriptions) == []
         reader_node.destroy_node()
         writer_node.destroy_node()
         context.try_shutdown()

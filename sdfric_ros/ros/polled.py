@@ -77,11 +77,9 @@ class PolledSubscription:
         return self.subscription.get_publisher_count()
 
     def destroy(self) -> None:
-        """Destroy the subscription (before its node: the node does not know it)."""
+        """Destroy the subscription (before its node, which does not list it): handed back to the node, which
+        destroys it and its QoS event handlers its own way and wakes its executor."""
         if self.polled:
             self.polled = False
-            for handler in self.subscription.event_handlers:
-                self._node.remove_waitable(handler)
-            self.subscription.destroy()
-        else:
-            self._node.destroy_subscription(self.subscription)
+            self._node._subscriptions.append(self.subscription)
+        self._node.destroy_subscription(self.subscription)
