@@ -103,7 +103,11 @@ def run_in_process(spec: SweepSpec, path: str | Path, progress: Callable[[float]
 
 
 def connect(scheduler: str | None, workers: int | None):
-    """A ``distributed.Client`` (and the LocalCluster it owns, or None) for ``scheduler`` / ``workers``."""
+    """A ``distributed.Client`` (and the LocalCluster it owns, or None) for ``scheduler`` / ``workers``.
+
+    The LocalCluster's workers ignore SIGINT (the client closes them on a Ctrl-C); while it starts, SIGINT
+    is ignored in this process too (the workers inherit that).
+    """
     from distributed import Client, LocalCluster
     if scheduler is None:
         n = workers or os.cpu_count() or 1
