@@ -49,11 +49,11 @@ def _listener_node(context=None):
     import rclpy
     from sensor_msgs.msg import JointState
 
-    from sdfric_ros.ros.polled import PolledSubscription
+    from sdfric_ros.ros.polled import POLL_PERIOD, PolledSubscription
     from sdfric_ros.ros.runtime import RELIABLE_ALL
     node = rclpy.create_node("sdfric_listener", context=context)
     pings = PolledSubscription(node, JointState, PING, RELIABLE_ALL, lambda data: None)
-    node.create_timer(0.02, pings.take_all)
+    node.create_timer(POLL_PERIOD, pings.take_all)
     return node
 
 

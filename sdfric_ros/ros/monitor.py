@@ -52,7 +52,7 @@ from sdfric_ros.ros.logic import DropCounter
 from sdfric_ros.ros.monitor_logic import MonitorLogic
 from sdfric_ros.ros.node import ERROR, OK, WARN, ParameterizedNode, diagnostic_array, startup_checks, status
 from sdfric_ros.ros.params import MONITOR
-from sdfric_ros.ros.polled import PolledSubscription
+from sdfric_ros.ros.polled import POLL_PERIOD, PolledSubscription
 from sdfric_ros.ros.recorder import BagRecorder
 from sdfric_ros.ros.runtime import RELIABLE, RELIABLE_ALL, run
 
@@ -63,8 +63,8 @@ MAX_THEORY_DELAY = 10
 #: In-process states (``composed``) are estimated in batches of this many ...
 STATE_BATCH = 256
 #: ... and at least this often [s] (steady clock), and before every status; the states of another process
-#: are taken from the middleware this often (at most 5,000 wait there: 250,000 states/s).
-STATE_FLUSH_PERIOD = 0.02
+#: are taken from the middleware this often (the polled subscription's period).
+STATE_FLUSH_PERIOD = POLL_PERIOD
 
 
 def _finite(batch: JointBatch) -> bool:

@@ -12,7 +12,7 @@ arrived, in order, from a timer.
 
 What waits is bounded by the middleware: Fast DDS keeps at most 5,000 samples for a
 keep-all reader (its default resource limit), so the timer's period bounds the rate a
-polled reader keeps up with (a 20 ms period: 250,000 messages/s).
+polled reader keeps up with (:data:`POLL_PERIOD`, 20 ms: 250,000 messages/s).
 
 rclpy has no public "subscription without callback": the subscription is created by
 ``Node.create_subscription`` and then removed from ``Node._subscriptions`` (rclpy 7, Jazzy).
@@ -27,7 +27,11 @@ from typing import Callable
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
-__all__ = ["PolledSubscription"]
+__all__ = ["POLL_PERIOD", "PolledSubscription"]
+
+#: How often a polled subscription is taken from [s]: Fast DDS holds at most 5,000 samples for a keep-all
+#: reader, so this keeps up with 250,000 messages/s.
+POLL_PERIOD = 0.02
 
 
 class PolledSubscription:

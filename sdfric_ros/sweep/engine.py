@@ -111,9 +111,11 @@ def connect(scheduler: str | None, workers: int | None):
     from distributed import Client, LocalCluster
     if scheduler is None:
         n = workers or os.cpu_count() or 1
-        # dashboard_address=None still binds 0.0.0.0:8787 (the scheduler's HTTP routes) and warns on stderr
-        # when another cluster has it: a free port on the loopback instead
-        with _sigint_ignored():  # its workers ignore a terminal's Ctrl-C (sweep/worker_setup.py)
+        # SIGINT ignored while the workers are spawned: they inherit it, so a terminal's Ctrl-C, sent to the
+        # whole process group, reaches only this process, which closes the cluster (a Ctrl-C meanwhile is
+        # lost); sweep/worker_setup.py does the same in a worker restarted later.  dashboard_address=None
+        # would still bind 0.0.0.0:8787 (the scheduler's HTTP routes) and warn when another cluster has it.
+        with _sigint_handled_by(signal.SIG_IGN):
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                    dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR,
                                    preload=["sdfric_ros.sweep.worker_setup"])
@@ -174,6 +176,20 @@ def run_sweep(spec: SweepSpec, path: str | Path, *, scheduler: str | None = None
 
 
 @contextmanager
+def _sigint_handled_by(handler) -> Iterator[None]:
+    """``handler`` (a function, or ``signal.SIG_IGN``) for SIGINT meanwhile, the one before restored after;
+    nothing changes outside the main thread (signals can be handled only there)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+@contextmanager
 def _interrupt_request() -> Iterator[threading.Event]:
     """SIGINT only *sets* the returned event while the sweep runs (in the main thread).
 
@@ -183,29 +199,8 @@ def _interrupt_request() -> Iterator[threading.Event]:
     completions, and a second Ctrl-C during the clean-up is ignored.
     """
     interrupted = threading.Event()
-    if threading.current_thread() is not threading.main_thread():
+    with _sigint_handled_by(lambda signum, frame: interrupted.set()):
         yield interrupted
-        return
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: interrupted.set())
-    try:
-        yield interrupted
-    finally:
-        signal.signal(signal.SIGINT, previous)
-
-
-@contextmanager
-def _sigint_ignored() -> Iterator[None]:
-    """SIGINT ignored meanwhile (main thread only): the worker processes spawned now inherit the ignored
-    signal, so a terminal's Ctrl-C, sent to the whole process group, reaches only this process, which closes
-    the cluster, and no worker prints a traceback.  A Ctrl-C while the cluster starts is lost."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
 
 
 def _silence(names: tuple[str, ...]) -> dict[str, int]:
