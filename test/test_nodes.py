@@ -33,7 +33,10 @@ def _lockstep_check(run: harness.LoopRun, point: str, duration: float,
     (p,) = config.points.values()
     ref = simulate(config.disk, config.control(p), config.initial, duration)
     s = run.samples
-    assert run.completed, run.outputs
+    # what the collector and the nodes last reported, then the logs (a truncated repr would hide the counts)
+    assert run.completed, (len(s.stamps), {k: {n: v.get(n) for n in ('sample', 'finished', 'n_samples',
+                                                               'samples_missed', 'commands')}
+                                          for k, v in run.status.items()}, run.outputs)
     assert len(s.x) == ref.n_samples  # every sample from 0 on, none lost
     assert s.stamps == [stamp_ns(j * p.sample_period) for j in range(ref.n_samples)]  # in order, no gap
     dx = np.abs(np.asarray(s.x) - ref.x)
@@ -72,6 +75,25 @@ def test_lockstep_is_exact_under_cpu_load(tmp_path):
     with harness.CpuLoad(2):
         run = harness.run_loop([CONFIG / "point_E.yaml"], 1.5, log_dir=tmp_path)
     _lockstep_check(run, "E", 1.5)
+
+
+def test_a_monitor_stopped_for_the_whole_run_still_sees_every_sample(tmp_path):
+    """SIGSTOP the monitor after sample 0, SIGCONT once the plant has finished 4,001 samples: the plant's
+    writer still holds what the monitor did not get (a writer keeping 1000 lost 2,531 of them)."""
+    stopped: dict[str, int] = {}
+
+    def watch(procs, collector):
+        monitor = next(p for p in procs if p.name == "monitor")
+        if "at" not in stopped and collector.samples.stamps:
+            monitor.popen.send_signal(signal.SIGSTOP)
+            stopped["at"] = len(collector.samples.stamps)
+        elif "at" in stopped and "resumed" not in stopped and _status(collector, "plant:").get("finished"):
+            stopped["resumed"] = len(collector.samples.stamps)
+            monitor.popen.send_signal(signal.SIGCONT)
+
+    run = harness.run_loop([CONFIG / "point_E.yaml"], 6.0, log_dir=tmp_path, watch=watch)
+    assert stopped["resumed"] - stopped["at"] > 2 * 1000  # the stop spanned more than a 1000-deep history
+    _lockstep_check(run, "E", 6.0)
 
 
 def test_composed_process_is_the_same_loop_exactly(tmp_path):
@@ -462,7 +484,10 @@ def test_lockstep_reproduces_simulate_with_every_extension(tmp_path):
     disk = DiskParameters(7.58e-5, 1e-4, 1.05e-2, 1.4e-2)
     control = ControlParameters(1e-3, 0.25, kd=5e-5, input_delay=6.5e-4, position_quantum=q)
     ref = simulate(disk, control, InitialState(0.4), 2.2, position_noise=2e-6, noise_seed=11)
-    assert run.completed, run.outputs
+    # what the collector and the nodes last reported, then the logs (a truncated repr would hide the counts)
+    assert run.completed, (len(s.stamps), {k: {n: v.get(n) for n in ('sample', 'finished', 'n_samples',
+                                                               'samples_missed', 'commands')}
+                                          for k, v in run.status.items()}, run.outputs)
     s = run.samples
     assert len(s.x) == ref.n_samples >= 2000
     assert float(np.max(np.abs(np.asarray(s.x) - ref.measured))) <= 1e-12

@@ -59,7 +59,7 @@ from sdfric_ros.core.parameters import ControlParameters
 from sdfric_ros.ros.logic import ControllerLogic, DelayStats, DropCounter, PeriodStats
 from sdfric_ros.ros.node import OK, WARN, ParameterizedNode, diagnostic_array, startup_checks, status
 from sdfric_ros.ros.params import CONTROLLER
-from sdfric_ros.ros.runtime import RELIABLE, run
+from sdfric_ros.ros.runtime import RELIABLE, RELIABLE_DEEP, run
 
 __all__ = ["ControllerNode", "main"]
 
@@ -92,7 +92,7 @@ class ControllerNode(LifecycleNodeMixin, ParameterizedNode):
         self._matched = False  # sim mode: the command publisher has had a reader
         self._timer = None
         self.add_post_set_parameters_callback(self._on_parameters)
-        self.pub_cmd = self.create_publisher(Float64MultiArray, "/effort_controller/commands", RELIABLE)
+        self.pub_cmd = self.create_publisher(Float64MultiArray, "/effort_controller/commands", RELIABLE_DEEP)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE)
         self.create_subscription(JointState, "/joint_states", self._on_state, RELIABLE, raw=True)
         self._encode = float64_array_encoder(1)

@@ -70,7 +70,7 @@ from sdfric_ros.core.simulator import Encoder
 from sdfric_ros.ros.logic import DelayStats, DropCounter, PlantModel, stamp_ns
 from sdfric_ros.ros.node import ERROR, OK, WARN, ParameterizedNode, diagnostic_array, startup_checks, status
 from sdfric_ros.ros.params import PLANT, node_names
-from sdfric_ros.ros.runtime import RELIABLE, run
+from sdfric_ros.ros.runtime import RELIABLE, RELIABLE_DEEP, run
 
 __all__ = ["PlantNode", "Lockstep", "Realtime", "main"]
 
@@ -97,7 +97,7 @@ class PlantNode(ParameterizedNode):
         self.timed_out = False
         self._last_command = time.monotonic_ns()  # steady time as integer ns: no rclpy Time on the hot path
         self.add_post_set_parameters_callback(self._on_parameters)
-        self.pub_state = self.create_publisher(JointState, "/joint_states", RELIABLE)
+        self.pub_state = self.create_publisher(JointState, "/joint_states", RELIABLE_DEEP)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE)
         self.sub_cmd = self.create_subscription(Float64MultiArray, "/effort_controller/commands", self._on_command,
                                                 RELIABLE, raw=True)

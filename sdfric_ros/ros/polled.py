@@ -11,8 +11,10 @@ nor the EventsExecutor waits on it; :meth:`PolledSubscription.take_all` takes wh
 arrived, in order, from a timer.
 
 What waits is bounded by the middleware: Fast DDS keeps at most 5,000 samples for a
-keep-all reader (its default resource limit), so the timer's period bounds the rate a
-polled reader keeps up with (:data:`POLL_PERIOD`, 20 ms: 250,000 messages/s).
+keep-all reader (its default resource limit). What does not fit stays with a reliable
+writer that still holds it and is re-sent once taken (measured: a reader not taken from
+for 6 s received all of 20,000 from a writer keeping 100,000, and 6,000 from one keeping
+1000), so the loop's writers keep 100,000 (``runtime.RELIABLE_DEEP``).
 
 rclpy has no public "subscription without callback": the subscription is created by
 ``Node.create_subscription`` and then removed from ``Node._subscriptions`` (rclpy 7, Jazzy).
@@ -29,8 +31,8 @@ from rclpy.qos import QoSProfile
 
 __all__ = ["POLL_PERIOD", "PolledSubscription"]
 
-#: How often a polled subscription is taken from [s]: Fast DDS holds at most 5,000 samples for a keep-all
-#: reader, so this keeps up with 250,000 messages/s.
+#: How often a polled subscription is taken from [s]: Fast DDS holds 5,000 samples for a keep-all reader,
+#: so this takes them all as they come up to 250,000 messages/s.
 POLL_PERIOD = 0.02
 
 
@@ -46,7 +48,7 @@ class PolledSubscription:
     topic : str
         The topic name.
     qos : rclpy.qos.QoSProfile
-        Its QoS; keep-all reliable, so messages wait in the middleware and none is lost.
+        Its QoS; keep-all reliable, so messages wait in the middleware (and in their reliable writer).
     fallback : callable
         Called with each message's bytes when this rclpy keeps no removable subscription list
         (the subscription then is an ordinary one).

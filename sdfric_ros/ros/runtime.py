@@ -34,14 +34,24 @@ from rclpy.utilities import get_default_context
 from sdfric_ros.core.errors import SdfricError, exit_status, one_line
 from sdfric_ros.ros.signals import STOP, StopRequest
 
-__all__ = ["RELIABLE", "RELIABLE_ALL", "StopRequest", "make_executor", "spin", "run", "Body"]
+__all__ = ["RELIABLE", "RELIABLE_ALL", "RELIABLE_DEEP", "LOOP_HISTORY", "StopRequest", "make_executor", "spin", "run", "Body"]
 
 #: The GIL switch interval [s] while a process shuts down (Python's default is 5 ms).
 SHUTDOWN_SWITCH_INTERVAL = 5e-4
-#: Reliable, keep-last 1000: publishers and the lockstep's own subscriptions.
+#: Reliable, keep-last 1000: the other publishers (diagnostics, /clock) and the lockstep's own subscriptions.
 RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 #: Reliable, keep-all: readers that must see every message even while they lag (monitor, recorder, replay).
 RELIABLE_ALL = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+#: The samples a writer of the loop's data keeps for a reliable reader that lags (see :data:`RELIABLE_DEEP`).
+LOOP_HISTORY = 100_000
+#: Reliable, keep-last :data:`LOOP_HISTORY`: the writers of the loop's data (``/joint_states``, the commands).
+#: Fast DDS repairs a sample a reader did not get (a full shared-memory port, a process not scheduled) only
+#: after its writer's next heartbeat, and only while the writer still holds it: with 1000 kept, a monitor
+#: stopped (SIGSTOP) for a 4,001-sample lockstep run missed 2,531 states; with 100,000 it missed none of
+#: 20,001. What a writer holds costs ~750 bytes a sample (measured: +15 MB for 20,001 samples held for a
+#: stopped reader), so at most ~75 MB; acknowledged samples are released, and the rate is unchanged.
+RELIABLE_DEEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=LOOP_HISTORY,
+                           reliability=ReliabilityPolicy.RELIABLE)
 
 
 def make_executor(context=None, kind: str | None = None):
