@@ -212,7 +212,7 @@ class Lockstep:
         self._matched_since = self._t_start = self._t_finish = None
         sim_duration = node.p("sim_duration")
         self.last_sample = int(sim_duration / node.tau + 1e-9) if sim_duration > 0 else None
-        self.pub_clock = node.create_publisher(ClockMsg, "/clock", RELIABLE)
+        self.pub_clock = node.create_publisher(ClockMsg, "/clock", RELIABLE_DEEP)
         self.clock_period = node.p("clock_period")
         self._next_clock = 0.0
         self.resend_period = node.p("resend_period")

@@ -38,13 +38,14 @@ __all__ = ["RELIABLE", "RELIABLE_ALL", "RELIABLE_DEEP", "LOOP_HISTORY", "StopReq
 
 #: The GIL switch interval [s] while a process shuts down (Python's default is 5 ms).
 SHUTDOWN_SWITCH_INTERVAL = 5e-4
-#: Reliable, keep-last 1000: the other publishers (diagnostics, /clock) and the lockstep's own subscriptions.
+#: Reliable, keep-last 1000: the other publishers (diagnostics) and the lockstep's own subscriptions.
 RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 #: Reliable, keep-all: readers that must see every message even while they lag (monitor, recorder, replay).
 RELIABLE_ALL = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 #: The samples a writer of the loop's data keeps for a reliable reader that lags (see :data:`RELIABLE_DEEP`).
 LOOP_HISTORY = 100_000
-#: Reliable, keep-last :data:`LOOP_HISTORY`: the writers of the loop's data (``/joint_states``, the commands).
+#: Reliable, keep-last :data:`LOOP_HISTORY`: the writers of the loop's data (``/joint_states``, the commands,
+#: sim mode's ``/clock``: a recorder may lag).
 #: Fast DDS repairs a sample a reader did not get (a full shared-memory port, a process not scheduled) only
 #: after its writer's next heartbeat, and only while the writer still holds it: with 1000 kept, a monitor
 #: stopped (SIGSTOP) for a 4,001-sample lockstep run missed 2,531 states; with 100,000 it missed none of
