@@ -194,6 +194,8 @@ class Identifier:
     def __init__(self) -> None:
         self.velocity_noise = NoiseEstimator()
         self.equations = {name: _Equations() for name in CONVENTIONS}
+        self._equations = tuple(self.equations.values())
+        self._open = False  # a chunk may be open (an interval was added since the last close)
         self.samples = 0
         self.with_torque = 0
         self.with_velocity = 0
@@ -206,8 +208,10 @@ class Identifier:
         self._close()
 
     def _close(self) -> None:
-        for eq in self.equations.values():
-            eq.close()
+        if self._open:  # most samples of a rest or a reversal close nothing: skip the three calls
+            self._open = False
+            for eq in self._equations:
+                eq.close()
 
     def update(self, t: float, x: float, v: float | None, u: float | None) -> None:
         """Feed one sample; with the previous one it makes an interval equation where the interval is usable.
@@ -243,10 +247,11 @@ class Identifier:
             return
         sdt = dt if v > 0.0 else -dt
         dv, dx = v - v0, x - x0
-        eq = self.equations
-        eq["held"].add_interval(dv, dx, sdt, u0, dt)
-        eq["interval"].add_interval(dv, dx, sdt, u, dt)
-        eq["equal"].add_interval(dv, dx, sdt, u if u == u0 else None, dt)
+        held, interval, equal = self._equations
+        held.add_interval(dv, dx, sdt, u0, dt)
+        interval.add_interval(dv, dx, sdt, u, dt)
+        equal.add_interval(dv, dx, sdt, u if u == u0 else None, dt)
+        self._open = True
 
     def result(self) -> Identification:
         """m, b, fC and their 95 % intervals from the equations so far (or why not).

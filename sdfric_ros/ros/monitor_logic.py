@@ -226,24 +226,29 @@ class MonitorLogic:
         estimator, identifier = self.estimator, self.identifier
         feed, identify = estimator.update, identifier.update
         tau_ns = self.control.sample_period * 1e9 if self.on_grid else 0.0
-        last = self.last_stamp
-        for stamp, x, v, effort in zip(stamps, xs, vs, efforts):
-            if self.t0 is None:
-                self.t0 = stamp
-            if last is not None:
-                if stamp <= last:
+        last, last_x, t0, runs = self.last_stamp, self.last_x, self.t0, self._runs
+        grid = round(last / tau_ns) if tau_ns and last is not None else None  # the grid index of ``last``
+        try:
+            for stamp, x, v, effort in zip(stamps, xs, vs, efforts):
+                if t0 is None:
+                    t0 = self.t0 = stamp
+                if last is not None and stamp <= last:
                     self.out_of_order += 1  # repeated (re-sent) or older stamp: the estimator ignores it
                     continue
                 if tau_ns:
-                    self.samples_missed += max(0, round(stamp / tau_ns) - round(last / tau_ns) - 1)
-            self.last_stamp = last = stamp
-            self.last_x = x
-            t = (stamp - self.t0) * 1e-9
-            feed(t, x)
-            if estimator.n_runs != self._runs:  # the estimator started a run (a reset in the data)
-                self._runs = estimator.n_runs
-                identifier.break_run()
-            identify(t, x, v, effort)
+                    k = round(stamp / tau_ns)
+                    if grid is not None and k - grid > 1:
+                        self.samples_missed += k - grid - 1
+                    grid = k
+                last, last_x = stamp, x
+                t = (stamp - t0) * 1e-9
+                feed(t, x)
+                if estimator.n_runs != runs:  # the estimator started a run (a reset in the data)
+                    self._runs = runs = estimator.n_runs
+                    identifier.break_run()
+                identify(t, x, v, effort)
+        finally:
+            self.last_stamp, self.last_x = last, last_x
 
     def command(self, u: float, count: int = 1) -> None:
         """``count`` commands seen, the last of them ``u``."""
