@@ -76,7 +76,9 @@ def _lockstep_lines(rows: dict[str, list[float]], med: dict[str, float]) -> list
         f"{_ratio_range(rows['three'], rows['raw3'])};",
         f"- composed / three processes: {med['composed'] / med['three']:.2f}x;",
         f"- composed / raw in-process: {100 * med['composed'] / med['raw1_objects']:.0f} % of the rclpy-object "
-        f"ping-pong, {100 * med['composed'] / med['raw1']:.0f} % of the serialized one."]
+        f"ping-pong, {100 * med['composed'] / med['raw1']:.0f} % of the serialized one; per run: serialized "
+        f"{_ratio_range(rows['composed'], rows['raw1'])}, rclpy objects "
+        f"{_ratio_range(rows['composed'], rows['raw1_objects'])}."]
 
 
 def bench_ros(repeat: int) -> str:

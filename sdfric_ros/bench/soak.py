@@ -5,7 +5,7 @@ topics: only /diagnostics).  Every 5 s the resident set size of each process
 (``/proc``) and the plant's sample count are taken.  The first 100,000 samples
 are the warm-up; growth is the last RSS minus the RSS at the end of the warm-up.
 The rate is compared between the first and the last tenth of the run after the
-warm-up.
+warm-up, and the rate of every tenth is listed.
 """
 
 from __future__ import annotations
@@ -68,8 +68,8 @@ def bench_soak(repeat: int, samples: int = SAMPLES, warm_up: int = WARM_UP) -> s
     warm = min(rows, key=lambda r: abs(r[1] - warm_up))
     last = rows[-1]
     span = last[1] - warm[1]
-    first_rate = _rate(rows, warm[1], warm[1] + span // 10)
-    last_rate = _rate(rows, last[1] - span // 10, last[1])
+    tenths = [_rate(rows, warm[1] + k * span // 10, warm[1] + (k + 1) * span // 10) for k in range(10)]
+    first_rate, last_rate = tenths[0], tenths[-1]
     lines = [f"Machine: {machine_line()}; rclpy {package_version('ros-jazzy-rclpy')}. Plant, controller and "
              f"monitor (three processes) in sim mode at point A: {samples:,} samples "
              f"({duration:,.0f} s simulated) in {wall:.0f} s of wall time; the monitor saw every sample "
@@ -86,5 +86,8 @@ def bench_soak(repeat: int, samples: int = SAMPLES, warm_up: int = WARM_UP) -> s
     lines += ["",
               f"Rate after warm-up: first tenth {first_rate:.0f} samples/s, last tenth {last_rate:.0f} samples/s "
               f"({100 * (last_rate / first_rate - 1):+.1f} %); whole run {plant.get('samples_per_second', 0):.0f} "
-              "samples/s (the plant's count)."]
+              "samples/s (the plant's count).",
+              "",
+              "Rate of each tenth after warm-up [samples/s] (a drift would rise or fall steadily; the shared host "
+              "moves by itself): " + ", ".join(f"{r:.0f}" for r in tenths) + "."]
     return "\n".join(lines)
