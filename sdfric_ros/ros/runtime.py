@@ -34,7 +34,8 @@ from rclpy.utilities import get_default_context
 from sdfric_ros.core.errors import SdfricError, exit_status, one_line
 from sdfric_ros.ros.signals import STOP, StopRequest
 
-__all__ = ["RELIABLE", "RELIABLE_ALL", "RELIABLE_DEEP", "LOOP_HISTORY", "StopRequest", "make_executor", "spin", "run", "Body"]
+__all__ = ["RELIABLE", "RELIABLE_ALL", "RELIABLE_DEEP", "LOOP_HISTORY", "StopRequest", "make_executor", "spin", "run",
+           "Body"]
 
 #: The GIL switch interval [s] while a process shuts down (Python's default is 5 ms).
 SHUTDOWN_SWITCH_INTERVAL = 5e-4
