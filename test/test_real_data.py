@@ -12,6 +12,7 @@ import pytest
 from sdfric_ros.bags.analysis import analyze_bag
 from sdfric_ros.bags.joint_reader import joint_series
 from sdfric_ros.bags.reader import read_bag
+from sdfric_ros.core.envelope import estimate_envelope
 from sdfric_ros.core.halfcycle_fit import fit_map
 from sdfric_ros.core.point_analysis import predicted_envelope
 from sdfric_ros.ros.monitor_logic import MonitorLogic
@@ -100,6 +101,17 @@ def test_intervals_cover_the_true_values(tmp_path):
             hits += (e.r_ci[0] <= truth.r <= e.r_ci[1]) + (fc_ci[0] <= FC <= fc_ci[1])
             total += 2
     assert hits >= 0.9 * total, (hits, total)
+
+
+def test_t_rest_is_the_exact_stop_in_every_noise_draw():
+    """20 draws of sigma = 1e-6 at A, C, D, E: t_rest within 5 ms of the exact stop in each (a lone noise sample
+    beyond the rest band once ended the walk back to the stop early: 14-46 ms late in 4 of 80)."""
+    for point in ("A", "C", "D", "E"):
+        stop = drive(point).run.t_rest
+        for seed in range(20):
+            d = drive(point, sigma=1e-6, seed=1000 * seed + 7)
+            e = estimate_envelope(d.t, d.x)
+            assert e.t_rest == pytest.approx(stop, abs=5e-3), (point, seed)
 
 
 @pytest.mark.parametrize("point", ("A", "C", "D", "E"))

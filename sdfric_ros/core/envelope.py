@@ -322,12 +322,21 @@ class EnvelopeEstimator:
         if rest is None:
             return
         centre, band = rest.centre, rest.band
+        # back from here while the samples sit in the band: the motion before the rest leaves it for good,
+        # a lone noise sample beyond it (4 scales: ~1 in 700 samples with a scale from 50) is passed over
         t_rest = t
+        outside = False
         for s in reversed(self._buffer):
             if s[0] > t:
                 continue
-            if s[2] < run.first_index or abs(s[1] - centre) > band:
+            if s[2] < run.first_index:
                 break
+            if abs(s[1] - centre) > band:
+                if outside:
+                    break
+                outside = True
+                continue
+            outside = False
             t_rest = s[0]
         run.at_rest = True
         run.centre, run.rest_scale, run.band, run.t_rest = centre, rest.scale, band, t_rest
