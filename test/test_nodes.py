@@ -78,21 +78,24 @@ def test_lockstep_is_exact_under_cpu_load(tmp_path):
 
 
 def test_a_monitor_stopped_for_the_whole_run_still_sees_every_sample(tmp_path):
-    """SIGSTOP the monitor after sample 0, SIGCONT once the plant has finished 4,001 samples: the plant's
-    writer still holds what the monitor did not get (a writer keeping 1000 lost 2,531 of them)."""
+    """SIGSTOP the monitor after sample 0, SIGCONT once the plant has finished 4,001 samples and the collector
+    has them all: the plant's writer still holds what the monitor did not get (keeping 1000 lost 2,531)."""
     stopped: dict[str, int] = {}
+    samples = 4001
 
     def watch(procs, collector):
         monitor = next(p for p in procs if p.name == "monitor")
-        if "at" not in stopped and collector.samples.stamps:
+        seen = len(collector.samples.stamps)
+        if "at" not in stopped and seen:
             monitor.popen.send_signal(signal.SIGSTOP)
-            stopped["at"] = len(collector.samples.stamps)
-        elif "at" in stopped and "resumed" not in stopped and _status(collector, "plant:").get("finished"):
-            stopped["resumed"] = len(collector.samples.stamps)
+            stopped["at"] = seen
+        elif "at" in stopped and "resumed" not in stopped and seen >= samples \
+                and _status(collector, "plant:").get("finished"):
+            stopped["resumed"] = seen
             monitor.popen.send_signal(signal.SIGCONT)
 
     run = harness.run_loop([CONFIG / "point_E.yaml"], 6.0, log_dir=tmp_path, watch=watch)
-    assert stopped["resumed"] - stopped["at"] > 2 * 1000  # the stop spanned more than a 1000-deep history
+    assert stopped["resumed"] - stopped["at"] > 2 * 1000  # the collector saw most of the run during the stop
     _lockstep_check(run, "E", 6.0)
 
 
