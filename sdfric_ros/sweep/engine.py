@@ -115,9 +115,12 @@ def connect(scheduler: str | None, workers: int | None):
         # whole process group, reaches only this process, which closes the cluster (a Ctrl-C meanwhile is
         # lost); sweep/worker_setup.py does the same in a worker restarted later.  dashboard_address=None
         # would still bind 0.0.0.0:8787 (the scheduler's HTTP routes) and warn when another cluster has it.
+        # Its logs (here and in the workers) only at CRITICAL: a block's error reaches the user as the client's
+        # one line, and a worker whose heartbeat races the scheduler's close on a Ctrl-C logs an ERROR with a
+        # traceback (seen under load) that the teardown's silencing here cannot reach.
         with _sigint_handled_by(signal.SIG_IGN):
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                   dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR,
+                                   dashboard_address="127.0.0.1:0", silence_logs=logging.CRITICAL,
                                    preload=["sdfric_ros.sweep.worker_setup"])
         return Client(cluster), cluster
     try:
