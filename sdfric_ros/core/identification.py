@@ -194,7 +194,7 @@ class Identifier:
     def __init__(self) -> None:
         self.velocity_noise = NoiseEstimator()
         self.equations = {name: _Equations() for name in CONVENTIONS}
-        self._equations = tuple(self.equations.values())
+        self._equations = tuple(self.equations[name] for name in ("held", "interval", "equal"))  # update's order
         self._open = False  # a chunk may be open (an interval was added since the last close)
         self.samples = 0
         self.with_torque = 0
