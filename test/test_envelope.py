@@ -255,3 +255,26 @@ def test_the_refinements_three_column_solve_is_numpys():
         g = rng.normal(size=3).tolist()
         assert _solve3(G, g) == pytest.approx(np.linalg.solve(np.array(G), g), rel=1e-9, abs=1e-9)
     assert _solve3([[1.0, 2.0, 3.0], [2.0, 4.0, 6.0], [0.0, 1.0, 1.0]], [1.0, 2.0, 3.0]) is None
+
+
+@pytest.mark.parametrize("noise", [0.0, 3e-5])
+def test_data_that_begin_mid_swing_start_at_the_next_reversal(paper, noise):
+    """A monitor started late, a recording cut: data beginning anywhere in the transient.  Their first sample
+    is no extremum unless the disk is at rest there; the first amplitude is then a true one (never where the
+    data begin), and no class but the whole run's is ever named."""
+    from sdfric_ros.core.simulator import simulate
+    rng = np.random.default_rng(5)
+    for name in "ACDE":
+        run = simulate(paper.disk, paper.control(paper.point(name)), paper.initial, 3.0)
+        x = run.x + (rng.normal(0.0, noise, run.x.size) if noise else 0.0)
+        full = estimate_envelope(run.t, run.x, noise=0.0)
+        true_amplitudes, true_times = np.abs(np.array(full.amplitudes)), np.array(full.amplitude_times)
+        moving = int(np.nonzero(np.diff(run.x))[0][-1])
+        for k in range(1, moving, 6):
+            e = estimate_envelope(run.t[k:] - run.t[k], x[k:], noise=0.0 if noise == 0.0 else None)
+            assert e.envelope in (full.envelope, "undecided", "too_few_cycles", "rest"), (name, k, e.amplitudes)
+            if e.amplitudes:
+                after = int(np.searchsorted(true_times, run.t[k]))  # the first reversal the data can see
+                expected = true_amplitudes[max(after - 1, 0):after + 1]  # (or one just passed, within the error)
+                error = float(np.min(np.abs(expected - abs(e.amplitudes[0]))))
+                assert error <= 2e-3 + 6.0 * noise, (name, k, x[k], e.amplitudes[:3])

@@ -42,11 +42,12 @@ def test_shipped_realtime_point_rests_as_its_delay_aware_theory_says(domain, tmp
         return _measured_theory(mon) and mon.get("t_rest") is not None and (plant.get("delay_samples") or 0) > 100
     st = _run(domain, tmp_path, "realtime_A.yaml", done)
     plant, mon = _status_of(st, "plant:"), _status_of(st, "monitor:")
-    assert plant["guard"] == "ok" and plant["delay_mean"] > 0.0
-    assert 0.0 < mon["theory_delay"] <= plant["delay_max"]  # the plant's measurement (a mean, rounded)
-    assert mon["theory_coulomb_stable"] is True  # with the measured delay the theory says: it comes to rest
-    assert mon["agree"] is not False and mon["level"] < 2
-    assert abs(mon["x_rest"]) <= mon["theory_rest_band"] * 1.01
+    seen = (plant, mon)  # printed by a failing assertion: what the plant measured, what the monitor concluded
+    assert plant["guard"] == "ok" and plant["delay_mean"] > 0.0, seen
+    assert 0.0 < mon["theory_delay"] <= plant["delay_max"], seen  # the plant's measurement (a mean, rounded)
+    assert mon["theory_coulomb_stable"] is True, seen  # with the measured delay the theory says: it comes to rest
+    assert mon["agree"] is not False and mon["level"] < 2, seen
+    assert abs(mon["x_rest"]) <= mon["theory_rest_band"] * 1.01, seen
 
 
 def test_point_A_grows_in_realtime_as_the_measured_delay_predicts(domain, tmp_path):

@@ -24,7 +24,8 @@ Real sensor data (docs/design.md, "Envelope estimation on measured data"):
   The rest position is the last extremum.
 * **Extrema** are refined by a least-squares parabola through the samples within
   ``2 h`` of the extreme (three at least); on a plateau of equal samples (an
-  encoder count) the extreme is the plateau's middle.
+  encoder count) the extreme is the plateau's middle.  Data that begin mid-swing
+  (:func:`~sdfric_ros.core.extrema.starts_in_motion`) start at the next reversal.
 * **Runs.** A new run starts when the disk moves again after a rest (a reset, a
   new setpoint) or the velocity jumps impossibly (a reset in motion); each run
   has its own estimate (:meth:`EnvelopeEstimator.runs`), ``t_rest`` relative to
@@ -60,7 +61,8 @@ from typing import Iterable
 import numpy as np
 
 from sdfric_ros.core.contracts import Envelope
-from sdfric_ros.core.extrema import FLOOR, MIN_RELATIVE_ERROR, RestWindow, refine_extreme, rest_window
+from sdfric_ros.core.extrema import (FLOOR, MIN_RELATIVE_ERROR, RestWindow, refine_extreme, rest_window,
+                                    starts_in_motion)
 from sdfric_ros.core.halfcycle_fit import GROWTH_FACTOR, LINEAR_BAND, fit_map, point_class
 from sdfric_ros.core.halfcycles import (EnvelopeEstimate, _amplitudes, _buffer_window, _data_centre, _Extreme,
                                        _from_fit, _rest_error, _Run)
@@ -289,12 +291,25 @@ class EnvelopeEstimator:
                 run.hi = e
 
     def _confirm(self, run: _Run, ext: _Extreme, kind: int) -> None:
+        if len(run.extrema) == 1:
+            self._check_start(run, abs(ext.x - run.extrema[0][1]), ext.index)
+        if not run.extrema:
+            run.first_extreme = ext.index
         swing = abs(ext.x - run.extrema[-1][1]) if run.extrema else math.inf
         t_peak, x_peak, error = refine_extreme(self._buffer, ext.t, ext.x, ext.index, kind, self._h or 0.0,
                                                self.lattice.quantum(), swing, run.first_index)
         run.extrema.append((t_peak, x_peak))
         run.kinds.append(kind)
         run.errors.append(error)
+
+    def _check_start(self, run: _Run, swing: float, end_index: int | None = None) -> None:
+        """A first extremum at the run's first sample (no sample before it: a reversal not seen from both
+        sides) is dropped where the data began mid-swing; the next reversal is then the first amplitude."""
+        if run.start_checked:
+            return
+        run.start_checked = True
+        if run.first_extreme == run.first_index and starts_in_motion(self._buffer, run.first_extreme, self._h or 0.0, swing, end_index):
+            del run.extrema[0], run.kinds[0], run.errors[0]
 
     def _check_rest(self, run: _Run, t: float, x: float) -> None:
         """Sliding window of rest_time: spanning less than the hysteresis -> at rest from where it started."""
@@ -351,6 +366,8 @@ class EnvelopeEstimator:
         running extreme when that stands clear of the band (a half-cycle smaller than the hysteresis).
         Either way the last amplitude is uncertain by how far that reversal lies from the rest position.
         """
+        if len(run.extrema) == 1:
+            self._check_start(run, abs(rest.centre - run.extrema[0][1]))
         inside = [k for k, (te, _) in enumerate(run.extrema) if te >= run.t_rest]
         run.final = None
         run.final_spread = 0.0

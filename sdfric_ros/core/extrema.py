@@ -19,7 +19,8 @@ import numpy as np
 from sdfric_ros.core.halfcycles import _kinked_vertex, _plausible_vertex, _vertex
 
 __all__ = ["REFINE_WIDTH", "REFINE_FRACTION", "LATTICE_COUNTS", "LATTICE_FRACTION", "MIN_RELATIVE_ERROR",
-           "FLOOR", "RestWindow", "refine_extreme", "rest_window"]
+           "FLOOR", "START_REACH", "START_SPAN", "START_TOLERANCE", "START_RELATIVE",
+           "START_SCATTER", "RestWindow", "refine_extreme", "starts_in_motion", "rest_window"]
 
 #: Extrema are refined over the samples where the parabola drops by up to this many hysteresis widths ...
 REFINE_WIDTH = 3.0
@@ -34,6 +35,18 @@ LATTICE_FRACTION = 0.25
 MIN_RELATIVE_ERROR = 0.25
 #: Relative: the smallest hysteresis and rest band, for noise-free data.
 FLOOR = 1e-12
+#: Whether a run starts in motion is judged on the samples within this many hysteresis widths of its start
+#: (at least :data:`REFINE_FRACTION` of the first swing) ...
+START_REACH = 4.0
+#: ... but within this fraction of it (over a quarter of a cosine's swing, the parabola's own misfit implies
+#: an extremum 5e-4 of the swing away; over half, 6.5e-3) ...
+START_SPAN = 0.25
+#: ... and it does where the extremum their parabola implies lies beyond this many hysteresis widths ...
+START_TOLERANCE = 0.5
+#: ... (at least this fraction of the first swing, and this many times the scatter about the parabola) from
+#: the parabola's start.
+START_RELATIVE = 1e-3
+START_SCATTER = 2.0
 
 Sample = tuple[float, float, int]  # (time [s], angle [rad], index of the sample in the whole stream)
 
@@ -123,6 +136,76 @@ def refine_extreme(buffer: Sequence[Sample], t: float, x: float, index: int, kin
             if second is not None and _plausible_vertex(second[1], x, h, curvature, ts2):
                 t_peak, x_peak, error = second[0], second[1], second[-1]
     return t + t_peak, x_peak, max(error, MIN_RELATIVE_ERROR)
+
+
+def starts_in_motion(buffer: Sequence[Sample], start_index: int, h: float, swing: float,
+                     end_index: int | None = None) -> bool:
+    """Whether the data begin with the disk already moving: then the run's first sample is no extremum.
+
+    A run that starts at rest (the paper's x0, v0 = 0; a reset) starts at a vertex of its motion; one whose
+    data begin mid-swing (a monitor started late, a recording cut) starts past a reversal it did not see, or
+    short of one.  A parabola through the samples from the first on, within
+    ``max(START_REACH h, REFINE_FRACTION swing)`` of it (at most ``START_SPAN swing``), implies where that
+    reversal is; farther from the parabola's start than ``max(START_TOLERANCE h, START_RELATIVE swing,
+    START_SCATTER scatter)``, the run started in motion.
+
+    Parameters
+    ----------
+    buffer : sequence of (float, float, int)
+        The recent samples ``(t, x, index)`` in order (the estimator's ring).
+    start_index : int
+        The run's first stream index, where its first extremum is.
+    h : float
+        The hysteresis in force [rad].
+    swing : float
+        The distance from the first extremum to the next [rad].
+    end_index : int, optional
+        The stream index of the next extremum's sample: the window ends there at the latest (on sparse
+        data the window is the first three samples).
+
+    Returns
+    -------
+    bool
+        True also where the next extremum is the sample after the first (no half-swing from rest is that
+        short); False where the run's first samples are no longer in ``buffer`` or, without ``end_index``,
+        fewer than three lie in the window (nothing to tell).
+
+    Examples
+    --------
+    >>> ts = np.arange(40) * 1e-3
+    >>> at_rest = [(float(s), float(0.4 * np.cos(30.0 * s)), k) for k, s in enumerate(ts)]
+    >>> past_peak = [(float(s), float(0.4 * np.cos(30.0 * s + 0.3)), k) for k, s in enumerate(ts)]
+    >>> starts_in_motion(at_rest, 0, 1e-3, 0.8), starts_in_motion(past_peak, 0, 1e-3, 0.8)
+    (False, True)
+    """
+    if not buffer:
+        return False
+    k0 = start_index - buffer[0][2]
+    if k0 < 0 or k0 >= len(buffer):
+        return False
+    reach = min(max(START_REACH * h, REFINE_FRACTION * swing), START_SPAN * swing)
+    t0, x0, _ = buffer[k0]
+    ts, xs = [], []
+    for i in range(k0, len(buffer)):
+        t, x, index = buffer[i]
+        if (end_index is not None and index > end_index) or (len(ts) >= 3 and abs(x - x0) > reach):
+            break
+        ts.append(t - t0)
+        xs.append(x - x0)
+    if len(ts) < 3:
+        return end_index is not None and buffer[-1][2] >= end_index  # a swing caught at its very end
+    s = np.asarray(ts)
+    design = np.stack([np.ones_like(s), s, s * s], axis=1)
+    y = np.asarray(xs)
+    coefficients, *_ = np.linalg.lstsq(design, y, rcond=None)
+    _, velocity, half_acceleration = coefficients
+    # the fit's own scatter (noise; an encoder's steps, before the hysteresis knows of them) is no motion
+    scatter = math.sqrt(float(np.sum((y - design @ coefficients) ** 2)) / (s.size - 3)) if s.size > 3 else 0.0
+    tolerance = max(START_TOLERANCE * h, START_RELATIVE * swing, START_SCATTER * scatter)
+    if half_acceleration == 0.0:
+        return abs(velocity) * s[-1] > tolerance
+    # the parabola's extremum from its own start (not from the first sample: that sample's noise is no motion)
+    return bool(velocity * velocity / (4.0 * abs(half_acceleration)) > tolerance)
 
 
 @dataclass(frozen=True)

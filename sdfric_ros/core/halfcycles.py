@@ -143,6 +143,8 @@ class _Run:
     x_min: float = math.inf
     x_max: float = -math.inf
     end: str = "data"
+    first_extreme: int | None = None  # the stream index of the first confirmed extremum's sample
+    start_checked: bool = False  # whether the run started in motion was judged (at the second extremum)
     # sliding rest window: monotonic deques of (t, x)
     win_max: deque = field(default_factory=deque)
     win_min: deque = field(default_factory=deque)
