@@ -292,7 +292,7 @@ class EnvelopeEstimator:
 
     def _confirm(self, run: _Run, ext: _Extreme, kind: int) -> None:
         if len(run.extrema) == 1:
-            self._check_start(run, abs(ext.x - run.extrema[0][1]), ext.index)
+            self._check_start(run, ext.x, ext.index)
         if not run.extrema:
             run.first_extreme = ext.index
         swing = abs(ext.x - run.extrema[-1][1]) if run.extrema else math.inf
@@ -302,13 +302,22 @@ class EnvelopeEstimator:
         run.kinds.append(kind)
         run.errors.append(error)
 
-    def _check_start(self, run: _Run, swing: float, end_index: int | None = None) -> None:
+    def _check_start(self, run: _Run, x_next: float, end_index: int | None = None) -> None:
         """A first extremum at the run's first sample (no sample before it: a reversal not seen from both
-        sides) is dropped where the data began mid-swing; the next reversal is then the first amplitude."""
-        if run.start_checked:
+        sides) is dropped where the data began mid-swing; the next reversal is then the first amplitude.
+
+        Where the next extremum is one sample on (too few samples for a parabola) the data began mid-swing
+        when that swing went away from the setpoint: from rest, the loop pulls the disk towards it.
+        """
+        checked, run.start_checked = run.start_checked, True
+        if checked or run.first_extreme != run.first_index:
             return
-        run.start_checked = True
-        if run.first_extreme == run.first_index and starts_in_motion(self._buffer, run.first_extreme, self._h or 0.0, swing, end_index):
+        d_first, d_next = run.extrema[0][1] - self.setpoint, x_next - self.setpoint
+        if end_index is not None and end_index - run.first_index <= 1:
+            moving = d_first * d_next > 0.0 and abs(d_next) > abs(d_first)
+        else:
+            moving = starts_in_motion(self._buffer, run.first_index, self._h or 0.0, abs(d_next - d_first), end_index)
+        if moving:
             del run.extrema[0], run.kinds[0], run.errors[0]
 
     def _check_rest(self, run: _Run, t: float, x: float) -> None:
@@ -367,7 +376,7 @@ class EnvelopeEstimator:
         Either way the last amplitude is uncertain by how far that reversal lies from the rest position.
         """
         if len(run.extrema) == 1:
-            self._check_start(run, abs(rest.centre - run.extrema[0][1]))
+            self._check_start(run, rest.centre)
         inside = [k for k, (te, _) in enumerate(run.extrema) if te >= run.t_rest]
         run.final = None
         run.final_spread = 0.0

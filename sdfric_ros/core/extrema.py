@@ -160,15 +160,13 @@ def starts_in_motion(buffer: Sequence[Sample], start_index: int, h: float, swing
     swing : float
         The distance from the first extremum to the next [rad].
     end_index : int, optional
-        The stream index of the next extremum's sample: the window ends there at the latest (on sparse
-        data the window is the first three samples).
+        The stream index of the next extremum's sample: the window ends there at the latest.
 
     Returns
     -------
     bool
-        True also where the next extremum is the sample after the first (no half-swing from rest is that
-        short); False where the run's first samples are no longer in ``buffer`` or, without ``end_index``,
-        fewer than three lie in the window (nothing to tell).
+        False also where the run's first samples are no longer in ``buffer`` or fewer than three lie in the
+        window (nothing to tell: the caller decides).
 
     Examples
     --------
@@ -193,7 +191,7 @@ def starts_in_motion(buffer: Sequence[Sample], start_index: int, h: float, swing
         ts.append(t - t0)
         xs.append(x - x0)
     if len(ts) < 3:
-        return end_index is not None and buffer[-1][2] >= end_index  # a swing caught at its very end
+        return False
     s = np.asarray(ts)
     design = np.stack([np.ones_like(s), s, s * s], axis=1)
     y = np.asarray(xs)
