@@ -16,7 +16,7 @@ from typing import Sequence
 
 import numpy as np
 
-from sdfric_ros.core.halfcycles import _kinked_vertex, _plausible_vertex, _vertex
+from sdfric_ros.core.halfcycles import _kinked_vertex, _least_squares3, _plausible_vertex, _vertex
 
 __all__ = ["REFINE_WIDTH", "REFINE_FRACTION", "LATTICE_COUNTS", "LATTICE_FRACTION", "MIN_RELATIVE_ERROR",
            "FLOOR", "START_REACH", "START_SPAN", "START_TOLERANCE", "START_RELATIVE",
@@ -192,18 +192,20 @@ def starts_in_motion(buffer: Sequence[Sample], start_index: int, h: float, swing
         xs.append(x - x0)
     if len(ts) < 3:
         return False
-    s = np.asarray(ts)
-    design = np.stack([np.ones_like(s), s, s * s], axis=1)
+    u = np.asarray(ts) / ts[-1]  # time scaled to [0, 1], as the refinements' parabolas
     y = np.asarray(xs)
-    coefficients, *_ = np.linalg.lstsq(design, y, rcond=None)
-    _, velocity, half_acceleration = coefficients
+    V = np.column_stack([u * u, u, np.ones_like(u)])
+    fit = _least_squares3(V, y)
+    if fit is None:
+        return False
+    (a2, a1, _), _ = fit
     # the fit's own scatter (noise; an encoder's steps, before the hysteresis knows of them) is no motion
-    scatter = math.sqrt(float(np.sum((y - design @ coefficients) ** 2)) / (s.size - 3)) if s.size > 3 else 0.0
+    scatter = math.sqrt(float(np.sum((y - V @ np.array(fit[0])) ** 2)) / (u.size - 3)) if u.size > 3 else 0.0
     tolerance = max(START_TOLERANCE * h, START_RELATIVE * swing, START_SCATTER * scatter)
-    if half_acceleration == 0.0:
-        return abs(velocity) * s[-1] > tolerance
+    if a2 == 0.0:
+        return abs(a1) > tolerance
     # the parabola's extremum from its own start (not from the first sample: that sample's noise is no motion)
-    return bool(velocity * velocity / (4.0 * abs(half_acceleration)) > tolerance)
+    return bool(a1 * a1 / (4.0 * abs(a2)) > tolerance)
 
 
 @dataclass(frozen=True)
