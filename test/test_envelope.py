@@ -278,3 +278,80 @@ def test_data_that_begin_mid_swing_start_at_the_next_reversal(paper, noise):
                 expected = true_amplitudes[max(after - 1, 0):after + 1]  # (or one just passed, within the error)
                 error = float(np.min(np.abs(expected - abs(e.amplitudes[0]))))
                 assert error <= 2e-3 + 6.0 * noise, (name, k, x[k], e.amplitudes[:3])
+
+
+SLOW_DISKS = {  # (inertia, viscous damping, Coulomb friction, kp, tau, x0): half-cycles of 50-80 ms
+    "convex": (1.51e-4, 8.35e-5, 3.03e-3, 0.354, 2.64e-4, -0.697),
+    "concave": (1.12e-4, 5.46e-5, 2.58e-3, 0.347, 3.96e-4, -0.808),
+    "linear": (2.91e-4, 1.46e-4, 4.11e-3, 0.433, 6.56e-4, 0.618),
+    "concave, slow": (1.51e-4, 4.0e-5, 3.89e-3, 0.316, 1.28e-3, 0.446),
+}
+
+
+@pytest.mark.parametrize("name", SLOW_DISKS)
+def test_a_slow_reversal_on_a_coarse_encoder_is_no_rest(name):
+    """On a 2^10 encoder a slow disk's late reversals hold one count for tens of ms, longer than rest_time:
+    taken for a rest, the next swing 'moved' the disk into a new run whose verdict was `rest` (BENCHMARKS.md,
+    random disks: 8 confident wrong classes in 200 at 2^10).  A rest must outlast the run's own half-cycles:
+    one run, every half-cycle counted, and no class but the exact run's."""
+    from sdfric_ros.core.halfcycle_fit import fit_map, point_class
+    from sdfric_ros.core.parameters import ControlParameters, DiskParameters, InitialState
+    from sdfric_ros.core.simulator import REVERSAL, STICK, simulate
+    m, b, fc, kp, tau, x0 = SLOW_DISKS[name]
+    run = simulate(DiskParameters(m, b, fc, fc), ControlParameters(tau, kp), InitialState(x0, 0.0), 4.0)
+    exact = [x0] + [e.x for e in run.events if e.kind in (REVERSAL, STICK)]
+    truth = fit_map(np.abs(exact))
+    expected = point_class(truth.r, truth.c, truth.first_amplitude)[0]
+    t = np.arange(0.0, 4.0, 1e-3)
+    x = run.dense(t)[0]
+    quantum = 2 * np.pi / 2**10
+    rng = np.random.default_rng(7)
+    for seed in range(8):
+        zero = rng.uniform(0.0, quantum)  # the encoder's zero anywhere within a count
+        est = EnvelopeEstimator()
+        est.update_many(t.tolist(), (quantum * np.round((x + zero) / quantum) - zero).tolist())
+        runs = est.runs()
+        assert len(runs) == 1, (name, seed, [(str(r.envelope), len(r.amplitudes), r.end) for r in runs])
+        e = runs[0]
+        assert e.envelope in (expected, "undecided"), (name, seed, e.envelope, expected)
+        assert abs(len(e.amplitudes) - len(exact)) <= 2, (name, seed, len(e.amplitudes), len(exact))
+
+
+def test_a_fit_of_few_amplitudes_is_never_surer_than_their_known_error():
+    """Four amplitudes of a 2^10 encoder (a linear envelope, q = 0.009) leave one residual, here 0.05 of the
+    known error by chance: its t interval named `concave`.  Below ROBUST_MIN_PAIRS pairs the scale is at least
+    the known measurement error."""
+    from sdfric_ros.core.halfcycle_fit import ROBUST_MIN_PAIRS, confident_class, fit_map
+    amplitude_std = 2 * np.pi / 2**10 / np.sqrt(12.0)
+    measured = np.array([0.1683, 0.1197, 0.0688, 0.0157])  # exact: 0.1709, 0.1195, 0.0682, 0.0171
+    fit = fit_map(measured, amplitude_std=amplitude_std, relative_std=np.array([1.0, 0.38, 0.29, 1.0]))
+    assert fit.residual_std >= amplitude_std
+    assert str(confident_class(fit)) == "undecided"
+    rng = np.random.default_rng(3)
+    for n in range(4, ROBUST_MIN_PAIRS + 1):
+        y = 0.4 - 0.05 * np.arange(n) + rng.normal(0.0, 1e-6, n)
+        assert fit_map(y, amplitude_std=1e-3).residual_std >= 1e-3
+    y = 0.4 - 0.03 * np.arange(ROBUST_MIN_PAIRS + 2) + rng.normal(0.0, 1e-6, ROBUST_MIN_PAIRS + 2)
+    assert fit_map(y, amplitude_std=1e-3).residual_std < 1e-4  # enough residuals: their own scale
+
+
+def test_a_vertex_through_few_counts_carries_their_error():
+    """On a lattice, a parabola through 2 or 3 distinct counts has about one quantization error, not one per
+    sample: the relative errors of refined vertices whose window spans few counts must describe their errors
+    (the least-squares values alone made them 1.5-1.8 times too small)."""
+    from sdfric_ros.core.extrema import refine_extreme
+    quantum = 2 * np.pi / 2**8
+    rng = np.random.default_rng(4)
+    z = []
+    for _ in range(600):
+        curvature, t0, zero = float(rng.uniform(5.0, 60.0)), float(rng.uniform(-5e-4, 5e-4)), float(rng.uniform())
+        ts = np.arange(-150, 151) * 1e-3
+        x = quantum * (np.round((0.3 - curvature * (ts - t0) ** 2) / quantum + zero) - zero)
+        buf = [(float(s), float(v), k) for k, (s, v) in enumerate(zip(ts, x))]
+        k = int(np.argmax(x))
+        _, peak, error = refine_extreme(buf, *buf[k], kind=1, h=3 * quantum, quantum=quantum,
+                                        swing=16 * quantum)  # the window: 2 counts below the vertex
+        if error < 1.0:
+            z.append((peak - 0.3) / (error * quantum / np.sqrt(12.0)))
+    z = np.array(z)
+    assert z.size > 300 and np.sqrt(np.mean(z * z)) < 1.25, (z.size, np.sqrt(np.mean(z * z)))

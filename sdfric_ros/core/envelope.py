@@ -61,8 +61,8 @@ from typing import Iterable
 import numpy as np
 
 from sdfric_ros.core.contracts import Envelope
-from sdfric_ros.core.extrema import (FLOOR, MIN_RELATIVE_ERROR, RestWindow, refine_extreme, rest_window,
-                                    starts_in_motion)
+from sdfric_ros.core.extrema import (FLOOR, MIN_RELATIVE_ERROR, RestWindow, refine_extreme, rest_span,
+                                    rest_window, starts_in_motion)
 from sdfric_ros.core.halfcycle_fit import GROWTH_FACTOR, LINEAR_BAND, fit_map, point_class
 from sdfric_ros.core.halfcycles import (EnvelopeEstimate, _amplitudes, _buffer_window, _data_centre, _Extreme,
                                        _from_fit, _rest_error, _Run)
@@ -321,7 +321,7 @@ class EnvelopeEstimator:
             del run.extrema[0], run.kinds[0], run.errors[0]
 
     def _check_rest(self, run: _Run, t: float, x: float) -> None:
-        """Sliding window of rest_time: spanning less than the hysteresis -> at rest from where it started."""
+        """Sliding window of :func:`rest_span`: spanning less than the hysteresis -> at rest from where it started."""
         hi, lo = run.win_max, run.win_min
         while hi and hi[-1][1] <= x:
             hi.pop()
@@ -329,20 +329,20 @@ class EnvelopeEstimator:
         while lo and lo[-1][1] >= x:
             lo.pop()
         lo.append((t, x))
-        start = t - self.rest_time
+        span = rest_span(self.rest_time, run.extrema, t, run.t0)
+        start = t - span
         while hi[0][0] < start:
             hi.popleft()
         while lo[0][0] < start:
             lo.popleft()
-        if t - run.t0 < self.rest_time or self._h is None:
-            return
-        if hi[0][1] - lo[0][1] > self._h:
+        if t - run.t0 < span or self._h is None or hi[0][1] - lo[0][1] > self._h:
             return
         times, window = _buffer_window(self._buffer, start, t, run.first_index)
-        if window.size < 6:
+        # the deques miss what a longer span (a new half-cycle) reaches back to: the window's own range decides
+        if window.size < 6 or float(window.max() - window.min()) > self._h:
             return
         quantum = self.lattice.quantum()
-        rest = rest_window(times, window, quantum, hi[0][1] - lo[0][1])
+        rest = rest_window(times, window, quantum, float(window.max() - window.min()))
         if rest is None:
             return
         centre, band = rest.centre, rest.band

@@ -19,8 +19,10 @@ import numpy as np
 from sdfric_ros.core.halfcycles import _kinked_vertex, _least_squares3, _plausible_vertex, _vertex
 
 __all__ = ["REFINE_WIDTH", "REFINE_FRACTION", "LATTICE_COUNTS", "LATTICE_FRACTION", "MIN_RELATIVE_ERROR",
+           "LATTICE_LEVEL_ERROR", "LATTICE_FEW_COUNTS",
            "FLOOR", "START_REACH", "START_SPAN", "START_TOLERANCE", "START_RELATIVE",
-           "START_SCATTER", "RestWindow", "refine_extreme", "starts_in_motion", "rest_window"]
+           "START_SCATTER", "REST_HALF_CYCLES", "RestWindow", "refine_extreme", "starts_in_motion", "rest_span",
+           "rest_window"]
 
 #: Extrema are refined over the samples where the parabola drops by up to this many hysteresis widths ...
 REFINE_WIDTH = 3.0
@@ -33,6 +35,12 @@ LATTICE_FRACTION = 0.25
 #: The smallest standard error of a refined extremum over one sample's (quantization errors of nearby samples
 #: are not independent: the least-squares value alone would overstate the gain).
 MIN_RELATIVE_ERROR = 0.25
+#: On a lattice, a vertex fitted through L <= LATTICE_FEW_COUNTS distinct counts is uncertain by at least this
+#: over sqrt(L), over one sample's q/sqrt(12) (measured over A, C, D, E at 2^8-2^12 counts/rev, 30 zeros each:
+#: the rms error through 2 and 3 counts was 0.60 and 0.49 where the least-squares value said 0.36 and 0.33;
+#: through 4 and more the least-squares value held, 0.40 against 0.34 at 2^8 and 0.37 against 0.36 at 2^10).
+LATTICE_LEVEL_ERROR = 0.85
+LATTICE_FEW_COUNTS = 3
 #: Relative: the smallest hysteresis and rest band, for noise-free data.
 FLOOR = 1e-12
 #: Whether a run starts in motion is judged on the samples within this many hysteresis widths of its start
@@ -122,6 +130,7 @@ def refine_extreme(buffer: Sequence[Sample], t: float, x: float, index: int, kin
     t_peak, x_peak, curvature, error = stage1
     if not _plausible_vertex(x_peak, x, h, curvature, ts):
         return t, x, 1.0
+    fitted = xs
     if width > 0.0:
         reach = math.sqrt(width / abs(curvature))
         lo2, hi2 = k, k
@@ -134,7 +143,11 @@ def refine_extreme(buffer: Sequence[Sample], t: float, x: float, index: int, kin
             xs2 = np.array([buffer[i][1] for i in range(lo2, hi2 + 1)])
             second = _kinked_vertex(ts2, xs2, kind, t_peak) if ts2.size >= 6 else _vertex(ts2, xs2, kind)
             if second is not None and _plausible_vertex(second[1], x, h, curvature, ts2):
-                t_peak, x_peak, error = second[0], second[1], second[-1]
+                t_peak, x_peak, error, fitted = second[0], second[1], second[-1], xs2
+    if quantum > 0.0:  # through few counts the samples' quantization errors are one error, not many
+        levels = np.unique(fitted).size
+        if levels <= LATTICE_FEW_COUNTS:
+            error = max(error, LATTICE_LEVEL_ERROR / math.sqrt(levels))
     return t + t_peak, x_peak, max(error, MIN_RELATIVE_ERROR)
 
 
@@ -206,6 +219,46 @@ def starts_in_motion(buffer: Sequence[Sample], start_index: int, h: float, swing
         return abs(a1) > tolerance
     # the parabola's extremum from its own start (not from the first sample: that sample's noise is no motion)
     return bool(a1 * a1 / (4.0 * abs(a2)) > tolerance)
+
+
+#: A standstill must also outlast this many of the run's recent half-cycles to be a rest (:func:`rest_span`).
+REST_HALF_CYCLES = 2.0
+
+
+def rest_span(rest_time: float, extrema: Sequence[tuple[float, float]], t: float, t_start: float) -> float:
+    """How long a standstill ending at ``t`` must last to be a rest [s].
+
+    ``rest_time``, or longer where the run's own time scale says a slow motion may hold still that long: a
+    slow reversal at a small amplitude stays within the hysteresis for much of a half-cycle (on a coarse
+    encoder, one count for tens of ms).  So also two recent half-cycles (any window of two holds a whole
+    swing: spanning less than the hysteresis, the motion after it stays within the hysteresis of the
+    window's centre) and half the time since the last extremum (a swing slowing into its reversal is no
+    rest before it has held still for as long as it moved; a rest reached at the end of a swing is).
+
+    Parameters
+    ----------
+    rest_time : float
+        The shortest rest [s].
+    extrema : sequence of (float, float)
+        The run's extrema so far, (time [s], angle [rad]); the half-cycle is the longest of the last three.
+    t, t_start : float
+        Now and the run's first sample [s].
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> round(rest_span(0.05, [(0.0, 0.4), (0.065, -0.37), (0.13, 0.35)], 0.2, 0.0), 6)
+    0.13
+    >>> rest_span(0.05, [], 0.3, 0.0)     # the first swing has lasted 0.3 s
+    0.15
+    """
+    recent = [te for te, _ in extrema[-4:]]
+    half_cycle = max((b - a for a, b in zip(recent, recent[1:])), default=0.0)
+    since = t - (recent[-1] if recent else t_start)
+    return max(float(rest_time), REST_HALF_CYCLES * half_cycle, 0.5 * since)
 
 
 @dataclass(frozen=True)

@@ -221,7 +221,9 @@ def fit_map(amplitudes: np.ndarray, *, amplitude_std: float = 0.0, relative_std:
     Returns
     -------
     MapFit
-        The fit on ``n - 3`` degrees of freedom (intervals None below four amplitudes).
+        The fit on ``n - 3`` degrees of freedom (intervals None below four amplitudes); below
+        :data:`ROBUST_MIN_PAIRS` pairs its scale is at least ``amplitude_std`` (a few residuals can be near
+        zero by chance).
 
     Raises
     ------
@@ -275,6 +277,8 @@ def _fit_map(y: np.ndarray, amplitude_std: float, relative_std: np.ndarray | Non
     # the scatter of all residuals (unweighted): Huber weights pick the estimate, not a smaller interval
     s2 = float(np.sum(prior * res ** 2)) / dof if dof > 0 else math.inf
     s2 = max(s2, (1e-15 * max(1.0, float(np.max(np.abs(y))))) ** 2)  # exact data: keep it finite
+    if not robust:  # a scale from 1-3 residuals can be near zero by chance: not below the known error
+        s2 = max(s2, float(amplitude_std) ** 2)
     cov = s2 * inv if dof > 0 else np.full((3, 3), np.inf)
     return MapFit(float(theta[0]), float(theta[1]), float(theta[2]), cov, dof, y, float(amplitude_std),
                   math.sqrt(s2) if math.isfinite(s2) else math.inf)

@@ -144,7 +144,8 @@ _ALL = [
        -1.0, 1e3, read_only=True),
     Spec("controller_node", str, "/controller", "the controller whose kp, setpoint and sample_period the theory "
          "follows (its diagnostics); empty: the monitor's own values", read_only=True, empty_ok=True),
-    _f("rest_time", 0.05, "envelope estimator: standstill this long counts as rest [s]", 0.0, 1e6, low_open=True,
+    _f("rest_time", 0.05, "envelope estimator: standstill this long counts as rest (a slow disk's: also two of "
+       "its half-cycles) [s]", 0.0, 1e6, low_open=True,
        read_only=True),
     # recording (monitor, standalone recorder); read-only: a bag is configured once
     Spec("record", bool, False, "record record_topics into a new rosbag2 MCAP bag under bag_dir", read_only=True),
