@@ -21,8 +21,9 @@ import numpy as np
 from sdfric_ros.bench.common import machine_line
 from sdfric_ros.core.config import load_config
 from sdfric_ros.core.envelope import estimate_envelope
-from sdfric_ros.core.halfcycle_fit import fit_map
+from sdfric_ros.core.halfcycle_fit import fit_map, point_class
 from sdfric_ros.core.identification import identify, with_envelope
+from sdfric_ros.core.parameters import ControlParameters, DiskParameters, InitialState
 from sdfric_ros.core.point_analysis import predicted_envelope
 from sdfric_ros.core.progress import Progress
 from sdfric_ros.core.simulator import REVERSAL, STICK, simulate
@@ -33,6 +34,10 @@ POINTS = ("A", "C", "D", "E", "B")
 NOISE = (1e-6, 1e-5, 1e-4, 3e-4, 1e-3, 3e-3)
 ENCODERS = ((10, 0.0), (12, 0.0), (12, 0.3), (16, 0.3), (20, 0.0), (8, 0.0))
 SEEDS = 20
+RANDOM_DISKS = 200
+RANDOM_SENSORS = (("sigma 1e-5 rad", 1e-5, 0, 0.0), ("sigma 1e-4 rad", 1e-4, 0, 0.0), ("sigma 1e-3 rad", 1e-3, 0, 0.0),
+                  ("2^10", 0.0, 10, 0.0), ("2^12 + flicker", 0.0, 12, 0.3), ("2^16 + flicker", 0.0, 16, 0.3),
+                  ("2^8", 0.0, 8, 0.0))
 RATE = 1000.0
 DURATION = 3.0
 
@@ -132,6 +137,7 @@ def bench_estimator(repeat: int) -> str:
              "cover r [%] | cover fC [%] |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     total = dict.fromkeys(("right", "undecided", "wrong", "cover_r", "cover_fc", "fits", "cells"), 0)
+    outside: list[tuple[str, dict]] = []
     with Progress("estimator accuracy") as bar:
         for k, (point, kind, value) in enumerate(cells):
             if kind == "noise":
@@ -148,15 +154,65 @@ def bench_estimator(repeat: int) -> str:
                 total["cells"] += 1
                 for key in total.keys() - {"cells"}:
                     total[key] += c[key]
+            else:
+                outside.append((label, c))
             bar((k + 1) / len(cells))
     runs, fits = total["right"] + total["undecided"] + total["wrong"], max(total["fits"], 1)
     lines += ["", f"Over issue 10's range ({total['cells']} cells, {runs} runs): class right / undecided / wrong "
                   f"{total['right']} / {total['undecided']} / {total['wrong']}; the 95 % intervals cover r in "
                   f"{100 * total['cover_r'] / fits:.1f} % and fC in {100 * total['cover_fc'] / fits:.1f} % of the "
                   f"{total['fits']} fits."]
+    wrong = [f"{label} ({c['wrong']})" for label, c in outside if c["wrong"]]
+    lines += ["", f"Beyond it ({len(outside)} cells: the larger noise, the coarser encoder): class right / undecided / "
+                  "wrong " + " / ".join(str(sum(c[key] for _, c in outside)) for key in ("right", "undecided", "wrong"))
+                  + ("; wrong in " + ", ".join(wrong) if wrong else "") + "."]
+    lines += _random_disks_table()
     lines += _identification_table(data)
     lines += ["", f"Wall time of this suite: {time.perf_counter() - t0:.0f} s."]
     return "\n".join(lines)
+
+
+def _random_disk(rng: np.random.Generator):
+    """A disk, loop and x0 drawn log-uniformly (m 2e-5..3e-4, b 2e-5..1e-3, fC 2e-3..3e-2, kp 0.05..1.5,
+    tau 2e-4..5e-3, |x0| 0.1..1 rad with fC/kp <= 0.3 |x0|), run exactly for 4 s; None unless it comes to
+    rest after four amplitudes or more."""
+    def lu(a: float, b: float) -> float:
+        return math.exp(rng.uniform(math.log(a), math.log(b)))
+    m, b, fc, kp, tau = lu(2e-5, 3e-4), lu(2e-5, 1e-3), lu(2e-3, 3e-2), lu(0.05, 1.5), lu(2e-4, 5e-3)
+    x0 = float(rng.uniform(0.1, 1.0) * rng.choice([-1.0, 1.0]))
+    if fc / kp > 0.3 * abs(x0):
+        return None
+    run = simulate(DiskParameters(m, b, fc, fc), ControlParameters(tau, kp), InitialState(x0, 0.0), 4.0)
+    xs = [x0] + [e.x for e in run.events if e.kind in (REVERSAL, STICK)]
+    if run.t_rest is None or len(xs) < 4:
+        return None
+    truth = fit_map(np.array([(-1.0) ** k * v for k, v in enumerate(xs)]) * math.copysign(1.0, x0))
+    t = np.arange(0.0, 4.0, 1.0 / RATE)
+    return t, run.dense(t)[0], point_class(truth.r, truth.c, truth.first_amplitude)[0]
+
+
+def _random_disks_table() -> list[str]:
+    """Right / undecided / wrong classes on random disks (cases no table row names), one draw per sensor."""
+    rng = np.random.default_rng(2026)
+    counts = {label: [0, 0, 0] for label, *_ in RANDOM_SENSORS}
+    disks = 0
+    with Progress("random disks") as bar:
+        while disks < RANDOM_DISKS:
+            drawn = _random_disk(rng)
+            if drawn is None:
+                continue
+            t, x, expected = drawn
+            disks += 1
+            for label, sigma, bits, flicker in RANDOM_SENSORS:
+                e = estimate_envelope(t, _distort(x, rng, sigma, bits, flicker))
+                k = 0 if e.envelope == expected else 1 if e.envelope in ("undecided", "too_few_cycles") else 2
+                counts[label][k] += 1
+            bar(disks / RANDOM_DISKS)
+    return ["", f"Random disks ({RANDOM_DISKS} drawn log-uniformly: m 2e-5..3e-4 kg m^2, b 2e-5..1e-3 N m s, "
+                "fC 2e-3..3e-2 N m, kp 0.05..1.5 N m/rad, tau 0.2..5 ms, |x0| 0.1..1 rad; each at rest within 4 s "
+                "after four amplitudes or more), 1 kHz, one draw per sensor; class right / undecided / wrong "
+                "against the class of the exact run's own amplitudes: "
+                + "; ".join(f"{label} {r} / {u} / {w}" for label, (r, u, w) in counts.items()) + "."]
 
 
 def _identification_table(data: dict) -> list[str]:
