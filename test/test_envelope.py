@@ -300,7 +300,8 @@ def test_a_slow_reversal_on_a_coarse_encoder_is_no_rest(name):
     m, b, fc, kp, tau, x0 = SLOW_DISKS[name]
     run = simulate(DiskParameters(m, b, fc, fc), ControlParameters(tau, kp), InitialState(x0, 0.0), 4.0)
     exact = [x0] + [e.x for e in run.events if e.kind in (REVERSAL, STICK)]
-    truth = fit_map(np.abs(exact))
+    # signed amplitudes: a last stick short of the setpoint is a negative one
+    truth = fit_map(np.array([(-1.0) ** k * v for k, v in enumerate(exact)]) * np.sign(x0))
     expected = point_class(truth.r, truth.c, truth.first_amplitude)[0]
     t = np.arange(0.0, 4.0, 1e-3)
     x = run.dense(t)[0]
