@@ -37,9 +37,9 @@ class Drive:
 
 
 def exact_amplitudes(run: SimulationResult, x0: float = 0.4) -> np.ndarray:
-    """The signed half-cycle amplitudes of the exact simulation (its reversal and stick events)."""
+    """The signed half-cycle amplitudes of the exact simulation (its reversal and stick events), A_0 > 0."""
     xs = [x0] + [e.x for e in run.events if e.kind in (REVERSAL, STICK)]
-    return np.array([((-1) ** k) * v for k, v in enumerate(xs)])
+    return math.copysign(1.0, x0) * np.array([((-1) ** k) * v for k, v in enumerate(xs)])
 
 
 def drive(point: str, *, duration: float = 3.0, rate: float = 1000.0, sigma: float = 0.0,

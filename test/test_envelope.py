@@ -294,14 +294,14 @@ def test_a_slow_reversal_on_a_coarse_encoder_is_no_rest(name):
     taken for a rest, the next swing 'moved' the disk into a new run whose verdict was `rest` (BENCHMARKS.md,
     random disks: 8 confident wrong classes in 200 at 2^10).  A rest must outlast the run's own half-cycles:
     one run, every half-cycle counted, and no class but the exact run's."""
+    from drive_bags import exact_amplitudes
     from sdfric_ros.core.halfcycle_fit import fit_map, point_class
     from sdfric_ros.core.parameters import ControlParameters, DiskParameters, InitialState
-    from sdfric_ros.core.simulator import REVERSAL, STICK, simulate
+    from sdfric_ros.core.simulator import simulate
     m, b, fc, kp, tau, x0 = SLOW_DISKS[name]
     run = simulate(DiskParameters(m, b, fc, fc), ControlParameters(tau, kp), InitialState(x0, 0.0), 4.0)
-    exact = [x0] + [e.x for e in run.events if e.kind in (REVERSAL, STICK)]
-    # signed amplitudes: a last stick short of the setpoint is a negative one
-    truth = fit_map(np.array([(-1.0) ** k * v for k, v in enumerate(exact)]) * np.sign(x0))
+    exact = exact_amplitudes(run, x0)  # signed: a last stick short of the setpoint is a negative one
+    truth = fit_map(exact)
     expected = point_class(truth.r, truth.c, truth.first_amplitude)[0]
     t = np.arange(0.0, 4.0, 1e-3)
     x = run.dense(t)[0]

@@ -28,7 +28,7 @@ from sdfric_ros.core.point_analysis import predicted_envelope
 from sdfric_ros.core.progress import Progress
 from sdfric_ros.core.simulator import REVERSAL, STICK, simulate
 
-__all__ = ["bench_estimator", "interval_map"]
+__all__ = ["bench_estimator", "exact_amplitudes", "interval_map"]
 
 POINTS = ("A", "C", "D", "E", "B")
 NOISE = (1e-6, 1e-5, 1e-4, 3e-4, 1e-3, 3e-3)
@@ -42,6 +42,13 @@ RATE = 1000.0
 DURATION = 3.0
 
 
+def exact_amplitudes(run, x0: float) -> np.ndarray:
+    """The exact run's signed half-cycle amplitudes about 0 from x0 at rest (its reversal and stick events):
+    A_0 > 0, and a last stick short of the setpoint is negative."""
+    xs = [x0] + [e.x for e in run.events if e.kind in (REVERSAL, STICK)]
+    return math.copysign(1.0, x0) * np.array([(-1.0) ** k * value for k, value in enumerate(xs)])
+
+
 def _run(point: str):
     paper = load_config()
     p = paper.point(point)
@@ -50,10 +57,10 @@ def _run(point: str):
     t = np.arange(0.0, DURATION, 1.0 / RATE)
     x, v = run.dense(t)
     u = run.u[np.minimum((t / p.sample_period + 1e-9).astype(np.int64), run.n_samples - 1)]
-    xs = [paper.initial.position] + [e.x for e in run.events if e.kind in (REVERSAL, STICK)]
-    truth = fit_map(np.array([((-1) ** k) * value for k, value in enumerate(xs)]))
+    amplitudes = exact_amplitudes(run, paper.initial.position)
+    truth = fit_map(amplitudes)
     expected = predicted_envelope(paper.disk, control, 0.4).envelope
-    return paper, p, run, t, x, v, u, truth, len(xs), expected
+    return paper, p, run, t, x, v, u, truth, amplitudes.size, expected
 
 
 def _distort(x: np.ndarray, rng: np.random.Generator, sigma: float = 0.0, bits: int = 0,
@@ -183,10 +190,10 @@ def _random_disk(rng: np.random.Generator):
     if fc / kp > 0.3 * abs(x0):
         return None
     run = simulate(DiskParameters(m, b, fc, fc), ControlParameters(tau, kp), InitialState(x0, 0.0), 4.0)
-    xs = [x0] + [e.x for e in run.events if e.kind in (REVERSAL, STICK)]
-    if run.t_rest is None or len(xs) < 4:
+    amplitudes = exact_amplitudes(run, x0)
+    if run.t_rest is None or amplitudes.size < 4:
         return None
-    truth = fit_map(np.array([(-1.0) ** k * v for k, v in enumerate(xs)]) * math.copysign(1.0, x0))
+    truth = fit_map(amplitudes)
     t = np.arange(0.0, 4.0, 1.0 / RATE)
     return t, run.dense(t)[0], point_class(truth.r, truth.c, truth.first_amplitude)[0]
 

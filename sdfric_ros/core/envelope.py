@@ -338,11 +338,11 @@ class EnvelopeEstimator:
         if t - run.t0 < span or self._h is None or hi[0][1] - lo[0][1] > self._h:
             return
         times, window = _buffer_window(self._buffer, start, t, run.first_index)
-        # the deques miss what a longer span (a new half-cycle) reaches back to: the window's own range decides
-        if window.size < 6 or float(window.max() - window.min()) > self._h:
+        value_range = float(window.max() - window.min()) if window.size >= 6 else math.inf  # deques lag a grown span
+        if value_range > self._h:
             return
         quantum = self.lattice.quantum()
-        rest = rest_window(times, window, quantum, float(window.max() - window.min()))
+        rest = rest_window(times, window, quantum, value_range)
         if rest is None:
             return
         centre, band = rest.centre, rest.band
