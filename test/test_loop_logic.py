@@ -12,7 +12,7 @@ import yaml
 from sdfric_ros.core.config import load_config
 from sdfric_ros.core.envelope import estimate_envelope
 from sdfric_ros.ros.logic import (ControllerLogic, DelayStats, DropCounter, Dropped, PeriodStats, PlantModel,
-                             check_command, pick_joint, stamp_ns)
+                             SlidingWindow, check_command, pick_joint, stamp_ns)
 from sdfric_ros.ros.monitor_logic import MonitorLogic, theory
 from sdfric_ros.ros.params import CONTROLLER, MONITOR, PLANT, SPECS, validate
 from sdfric_ros.core.parameters import ControlParameters, DiskParameters, InitialState
@@ -112,6 +112,20 @@ def test_period_stats():
     summary = s.summary()
     assert s.late == 1 and s.missed == 2
     assert summary["period_max"] == pytest.approx(3e-3) and summary["period_mean"] == pytest.approx(1.5e-3)
+
+
+@pytest.mark.parametrize("capacity, n", [(1, 5), (2, 1), (5, 3), (7, 7), (64, 1000), (20000, 30017)])
+def test_sliding_window_is_the_last_values_summarised_as_numpy_does(capacity, n):
+    """Mean, max and percentiles of the last ``capacity`` values, wrapped or not, against numpy on a copy."""
+    values = np.random.default_rng(capacity + n).lognormal(-7.0, 1.0, n)
+    w = SlidingWindow(capacity)
+    for v in values:
+        w.add(v)
+    last = values[-capacity:]
+    percents = (0.0, 1.0, 37.3, 50.0, 99.0, 100.0)
+    assert len(w) == last.size
+    assert w.mean() == pytest.approx(last.mean(), rel=1e-12) and w.max() == last.max()
+    assert w.quantiles(*percents) == pytest.approx(list(np.percentile(last, percents)), rel=1e-12)
 
 
 def test_delay_stats_median_is_the_typical_delay_despite_a_stall():
