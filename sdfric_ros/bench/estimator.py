@@ -28,13 +28,14 @@ from sdfric_ros.core.point_analysis import predicted_envelope
 from sdfric_ros.core.progress import Progress
 from sdfric_ros.core.simulator import REVERSAL, STICK, simulate
 
-__all__ = ["bench_estimator", "exact_amplitudes", "interval_map"]
+__all__ = ["bench_estimator", "exact_amplitudes", "interval_map", "random_loop", "loop_samples"]
 
 POINTS = ("A", "C", "D", "E", "B")
 NOISE = (1e-6, 1e-5, 1e-4, 3e-4, 1e-3, 3e-3)
 ENCODERS = ((10, 0.0), (12, 0.0), (12, 0.3), (16, 0.3), (20, 0.0), (8, 0.0))
 SEEDS = 20
 RANDOM_DISKS = 200
+RANDOM_IDENTIFIED = 100
 RANDOM_SENSORS = (("sigma 1e-5 rad", 1e-5, 0, 0.0), ("sigma 1e-4 rad", 1e-4, 0, 0.0), ("sigma 1e-3 rad", 1e-3, 0, 0.0),
                   ("2^10", 0.0, 10, 0.0), ("2^12 + flicker", 0.0, 12, 0.3), ("2^16 + flicker", 0.0, 16, 0.3),
                   ("2^8", 0.0, 8, 0.0))
@@ -179,21 +180,30 @@ def bench_estimator(repeat: int) -> str:
     return "\n".join(lines)
 
 
-def _random_disk(rng: np.random.Generator):
+def random_loop(rng: np.random.Generator, duration: float = 4.0):
     """A disk, loop and x0 drawn log-uniformly (m 2e-5..3e-4, b 2e-5..1e-3, fC 2e-3..3e-2, kp 0.05..1.5,
-    tau 2e-4..5e-3, |x0| 0.1..1 rad with fC/kp <= 0.3 |x0|), run exactly for 4 s; None unless it comes to
-    rest after four amplitudes or more."""
+    tau 2e-4..5e-3, |x0| 0.1..1 rad with fC/kp <= 0.3 |x0|) and its exact run over ``duration``:
+    ``(disk, control, x0, run)``, or None unless it comes to rest after four amplitudes or more."""
     def lu(a: float, b: float) -> float:
         return math.exp(rng.uniform(math.log(a), math.log(b)))
     m, b, fc, kp, tau = lu(2e-5, 3e-4), lu(2e-5, 1e-3), lu(2e-3, 3e-2), lu(0.05, 1.5), lu(2e-4, 5e-3)
     x0 = float(rng.uniform(0.1, 1.0) * rng.choice([-1.0, 1.0]))
     if fc / kp > 0.3 * abs(x0):
         return None
-    run = simulate(DiskParameters(m, b, fc, fc), ControlParameters(tau, kp), InitialState(x0, 0.0), 4.0)
-    amplitudes = exact_amplitudes(run, x0)
-    if run.t_rest is None or amplitudes.size < 4:
+    disk, control = DiskParameters(m, b, fc, fc), ControlParameters(tau, kp)
+    run = simulate(disk, control, InitialState(x0, 0.0), duration)
+    if run.t_rest is None or exact_amplitudes(run, x0).size < 4:
         return None
-    truth = fit_map(amplitudes)
+    return disk, control, x0, run
+
+
+def _random_disk(rng: np.random.Generator):
+    """A :func:`random_loop` sampled at :data:`RATE` for 4 s: t, x and the class of its exact amplitudes."""
+    drawn = random_loop(rng)
+    if drawn is None:
+        return None
+    _, _, x0, run = drawn
+    truth = fit_map(exact_amplitudes(run, x0))
     t = np.arange(0.0, 4.0, 1.0 / RATE)
     return t, run.dense(t)[0], point_class(truth.r, truth.c, truth.first_amplitude)[0]
 
@@ -220,6 +230,58 @@ def _random_disks_table() -> list[str]:
                 "after four amplitudes or more), 1 kHz, one draw per sensor; class right / undecided / wrong "
                 "against the class of the exact run's own amplitudes: "
                 + "; ".join(f"{label} {r} / {u} / {w}" for label, (r, u, w) in counts.items()) + "."]
+
+
+def loop_samples(control: ControlParameters, run, convention: str, duration: float = 4.0
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """t, x, v and the effort of a run: ``"1kHz"`` reads the torque at each instant of a :data:`RATE` stream (the
+    controller at its own tau); ``"interval"`` and ``"held"`` sample at the loop's tau with this package's plant's
+    effort (the torque over the interval that ended at the stamp) or ros2_control's (the torque from it on)."""
+    tau = control.sample_period
+    if convention == "1kHz":
+        t = np.arange(0.0, duration, 1.0 / RATE)
+        u = run.u[np.minimum((t / tau + 1e-9).astype(np.int64), run.n_samples - 1)]
+    else:
+        n = min(run.n_samples, int(duration / tau))
+        t = np.arange(n) * tau
+        u = np.concatenate([[0.0], run.u[:n - 1]]) if convention == "interval" else run.u[:n]
+    x, v = run.dense(t)
+    return t, x, v, u
+
+
+def _random_identification_line() -> str:
+    """m, b, fC identified on random disks in the three effort conventions: within 1 % and covered."""
+    rng = np.random.default_rng(2027)
+    loops = []
+    while len(loops) < RANDOM_IDENTIFIED:
+        drawn = random_loop(rng)
+        if drawn is not None:
+            loops.append(drawn)
+    parts = []
+    with Progress("random identification") as bar:
+        for k, convention in enumerate(("1kHz", "interval", "held")):
+            claimed, within, covered = 0, np.zeros(3, int), np.zeros(3, int)
+            for disk, control, _, run in loops:
+                t, x, v, u = loop_samples(control, run, convention)
+                xs, vs = x + 1e-5 * rng.standard_normal(x.size), v + 1e-2 * rng.standard_normal(v.size)
+                e = estimate_envelope(t, xs)
+                ident = with_envelope(identify(t, xs, vs, u), e.r, e.r_ci, e.delta, e.delta_ci, control.kp,
+                                      control.sample_period)
+                values = (ident.inertia, ident.viscous_damping, ident.coulomb_friction)
+                if None in values:
+                    continue
+                truth = (disk.inertia, disk.viscous_damping, disk.coulomb_friction)
+                cis = (ident.inertia_ci, ident.viscous_damping_ci, ident.coulomb_friction_ci)
+                claimed += 1
+                within += [abs(value / true - 1) <= 0.01 for value, true in zip(values, truth)]
+                covered += [ci is not None and ci[0] <= true <= ci[1] for ci, true in zip(cis, truth)]
+            parts.append(f"{convention} {claimed} identified, within 1 % {'/'.join(map(str, within))}, covered "
+                         f"{'/'.join(map(str, covered))}")
+            bar((k + 1) / 3)
+    return (f"Random disks ({RANDOM_IDENTIFIED} drawn as above; position noise 1e-5 rad, velocity noise 1e-2 rad/s): "
+            "m / b / fC within 1 % and inside their 95 % intervals, for the torque read at 1 kHz from a controller "
+            "at its own tau (1kHz), and sampled at tau with this package's effort (interval) or ros2_control's "
+            "(held): " + "; ".join(parts) + ".")
 
 
 def _identification_table(data: dict) -> list[str]:
@@ -259,4 +321,4 @@ def _identification_table(data: dict) -> list[str]:
         lines.append(f"| {point} | {fmt(ours, 0)} | {fmt(ours, 1)} | {fmt(ours, 2)} | "
                      f"{cover[0]}/{cover[1]}/{cover[2]} of {len(ours)} | {fmt(theirs, 0)} | {fmt(theirs, 1)} | "
                      f"{fmt(theirs, 2)} |")
-    return lines
+    return lines + ["", _random_identification_line()]

@@ -6,15 +6,24 @@ velocity constant), is exact and *linear* in the unknowns::
 
     m (v[j+1] - v[j]) + b (x[j+1] - x[j]) + fC s (t[j+1] - t[j]) = U (t[j+1] - t[j])
 
-:func:`identify` solves these equations, divided by the interval length, by least
-squares over every usable interval.  The positions enter only through
-``x[j+1] - x[j]``, the velocities only through ``v[j+1] - v[j]``; both are large
-against their noise over a slip, so the errors-in-variables bias is negligible
-(the velocity-only interval map ``v[j+1] = a v[j] + g u[j] - g fC s``, with a noisy
-``v[j]`` as regressor, is biased by the noise: BENCHMARKS.md, "identification").
-Usable intervals: the torque the same at both ends (so it is known over the
-interval whichever of the two JointState ``effort`` conventions a driver uses),
-the velocity of one sign and above five times its noise at both ends.
+:func:`identify` sums consecutive intervals of a slip into chunks and solves the chunk equations by least
+squares (:mod:`sdfric_ros.core.interval_equations`).  The positions enter only through ``x[j+1] - x[j]``, the
+velocities only through ``v[j+1] - v[j]``; over a chunk of 16 intervals both are large against their noise,
+and for shorter chunks the velocity noise's share of the dv squared is taken out (errors in variables: on a
+slow disk, chunks cut at every change of the torque lost up to 12 % of m).  The velocity-only interval map
+``v[j+1] = a v[j] + g u[j] - g fC s``, with a noisy ``v[j]`` as regressor, is biased by the noise
+(BENCHMARKS.md, "identification").  Usable intervals: the velocity of one sign and above five times its noise
+at both ends.
+
+The torque between two samples is read four ways (:data:`CONVENTIONS`: the effort held from a sample, applied
+over the interval ending at it, only intervals whose two efforts agree, their mean).  In a closed P loop a
+wrong reading is mostly taken up by the parameters -- one torque late is kp tau dx, i.e. b -- so with noisy
+velocities the readings' residuals often differ by less than their own scatter.  Every reading the data fit
+(:func:`consistent_readings`) is kept: the estimate is their precision-weighted mean and each interval the
+hull of theirs, so it holds the truth whichever of them is right.  Measured on random disks (test and
+``sdfric bench estimator``): m's interval held the truth for 77 % (1 kHz data of a controller at another
+period) and 66 % (the loop's period, this package's effort convention) when the best-fitting reading was
+taken, and for 96-98 % now (b's: 90-98 %).
 
 What cannot be identified is said, never guessed: without torque nothing (fC
 follows from the envelope when kp is known: ``fC = kp c / (1 + r)``); without
@@ -45,14 +54,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sdfric_ros.core.halfcycle_fit import t_quantile
+from sdfric_ros.core.interval_equations import CHUNK, CONVENTIONS, MIN_INTERVALS, ChunkEquations, consistent_readings
 from sdfric_ros.core.noise import NoiseEstimator
 
-__all__ = ["Identification", "Identifier", "identify", "MIN_INTERVALS"]
+__all__ = ["Identification", "Identifier", "identify", "with_envelope", "MIN_INTERVALS", "CHUNK", "CONVENTIONS",
+           "consistent_readings"]
 
-#: Usable chunk equations needed for an identification.
-MIN_INTERVALS = 20
-#: Intervals between samples summed into one equation (the velocity noise enters at a chunk's ends only).
-CHUNK = 16
+#: sigma-hat / sigma of white noise (:class:`NoiseEstimator` takes a low quantile of 32-sample window scales;
+#: measured 0.79 +- 0.01 over 40 draws of 20,000 samples): the velocity's noise for the errors-in-variables term.
+WHITE_NOISE_SIGMA_RATIO = 0.79
 
 
 @dataclass(frozen=True)
@@ -90,102 +100,14 @@ class Identification:
                 "residual_std": self.residual_std, "notes": list(self.notes)}
 
 
-class _Equations:
-    """Normal equations of the chunk equations under one reading of the torque between samples."""
-
-    def __init__(self) -> None:
-        # the sums of the normal equations as floats (a closed chunk adds a few products: numpy's small-array
-        # calls would cost more than the products): AtA's upper triangle 00 01 02 11 12 22, Aty, yty
-        self.sums = [0.0] * 10
-        self.n = 0
-        self.chunk: list[float] | None = None  # [dv, dx, s dt, integral of u, intervals]
-
-    @property
-    def AtA(self) -> np.ndarray:
-        s = self.sums
-        return np.array([[s[0], s[1], s[2]], [s[1], s[3], s[4]], [s[2], s[4], s[5]]])
-
-    @property
-    def Aty(self) -> np.ndarray:
-        return np.array(self.sums[6:9])
-
-    @property
-    def yty(self) -> float:
-        return self.sums[9]
-
-    def state(self) -> tuple:
-        """What :meth:`restore` puts back (the sums, the count and the open chunk)."""
-        return list(self.sums), self.n, self.chunk and list(self.chunk)
-
-    def restore(self, state: tuple) -> None:
-        self.sums, self.n, self.chunk = state
-
-    def add_interval(self, dv: float, dx: float, sdt: float, torque: float | None, dt: float) -> None:
-        if torque is None:
-            self.close()
-            return
-        c = self.chunk
-        if c is None:
-            self.chunk = [dv, dx, sdt, torque * dt, 1.0]
-        else:
-            c[0] += dv
-            c[1] += dx
-            c[2] += sdt
-            c[3] += torque * dt
-            c[4] += 1.0
-        if self.chunk[4] >= CHUNK:
-            self.close()
-
-    def close(self) -> None:
-        c, self.chunk = self.chunk, None
-        if c is None:
-            return
-        T = abs(c[2])
-        r0, r1, r2, y = c[0] / T, c[1] / T, c[2] / T, c[3] / T
-        s = self.sums
-        s[0] += r0 * r0
-        s[1] += r0 * r1
-        s[2] += r0 * r2
-        s[3] += r1 * r1
-        s[4] += r1 * r2
-        s[5] += r2 * r2
-        s[6] += r0 * y
-        s[7] += r1 * y
-        s[8] += r2 * y
-        s[9] += y * y
-        self.n += 1
-
-    def solve(self) -> tuple[np.ndarray, np.ndarray, float] | None:
-        """theta, the inverse of the normal matrix and the residual variance (None when singular or too few)."""
-        if self.n < MIN_INTERVALS:
-            return None
-        AtA, Aty = self.AtA, self.Aty
-        scale = np.sqrt(np.maximum(np.diag(AtA), 1e-300))
-        try:
-            inv = np.linalg.inv(AtA / np.outer(scale, scale))
-        except np.linalg.LinAlgError:
-            return None
-        theta = inv @ (Aty / scale) / scale
-        rss = max(self.yty - 2.0 * float(theta @ Aty) + float(theta @ AtA @ theta), 0.0)
-        return theta, inv / np.outer(scale, scale), rss / (self.n - 3)
-
-
-#: How the applied torque between two samples is read from the ``effort`` of the two.
-CONVENTIONS = {
-    "held": "the effort at a sample is held until the next one (ros2_control's state, torque changes at samples)",
-    "interval": "the effort at a sample was applied over the interval that ended at it (this package's plant)",
-    "equal": "only intervals whose two efforts agree (both readings agree: fewer equations)",
-}
-
-
 class Identifier:
     """The interval equations accumulated online (normal equations: bounded memory); :meth:`result` any time.
 
     Feed samples in time order with :meth:`update` (position, velocity, applied torque; None where the
     data have none); :meth:`break_run` forgets the previous sample (a reset: no interval across it).
     Consecutive intervals of one slip are summed into chunks of up to :data:`CHUNK` intervals (the
-    velocity noise then enters at the chunk's ends only); the torque between samples is read all three
-    ways of :data:`CONVENTIONS` and the reading that fits best is used.  The velocity threshold of a usable
+    velocity noise then enters at the chunk's ends only); the torque between samples is read all four
+    ways of :data:`CONVENTIONS` and every reading the data fit is used.  The velocity threshold of a usable
     interval (five times sigma-hat of the velocity, estimated online like the position noise) is the one
     in force when the interval ends, so the monitor (sample by sample) and ``sdfric analyze`` (a whole
     bag) accumulate the same equations.
@@ -193,8 +115,8 @@ class Identifier:
 
     def __init__(self) -> None:
         self.velocity_noise = NoiseEstimator()
-        self.equations = {name: _Equations() for name in CONVENTIONS}
-        self._equations = tuple(self.equations[name] for name in ("held", "interval", "equal"))  # update's order
+        self.equations = {name: ChunkEquations() for name in CONVENTIONS}
+        self._equations = tuple(self.equations[name] for name in ("held", "interval", "equal", "mean"))  # update's order
         self._open = False  # a chunk may be open (an interval was added since the last close)
         self.samples = 0
         self.with_torque = 0
@@ -208,7 +130,7 @@ class Identifier:
         self._close()
 
     def _close(self) -> None:
-        if self._open:  # most samples of a rest or a reversal close nothing: skip the three calls
+        if self._open:  # most samples of a rest or a reversal close nothing: skip the four calls
             self._open = False
             for eq in self._equations:
                 eq.close()
@@ -247,10 +169,12 @@ class Identifier:
             return
         sdt = dt if v > 0.0 else -dt
         dv, dx = v - v0, x - x0
-        held, interval, equal = self._equations
+        held, interval, equal, mean = self._equations
+        change = (u - u0) * dt  # the mean's error lies within +-change/2: variance change^2/12
         held.add_interval(dv, dx, sdt, u0, dt)
         interval.add_interval(dv, dx, sdt, u, dt)
         equal.add_interval(dv, dx, sdt, u if u == u0 else None, dt)
+        mean.add_interval(dv, dx, sdt, 0.5 * (u + u0), dt, change * change / 12.0)
         self._open = True
 
     def result(self) -> Identification:
@@ -261,8 +185,9 @@ class Identifier:
         Returns
         -------
         Identification
-            From the reading of the torque (:data:`CONVENTIONS`) with the smallest residual variance; without
-            torque, velocity or :data:`MIN_INTERVALS` chunks, nothing identified and ``notes`` saying why.
+            From the readings of the torque (:data:`CONVENTIONS`) the data fit alike (:func:`consistent_readings`):
+            their precision-weighted mean, intervals spanning theirs; ``cov`` is the best fit's.  Without torque,
+            velocity or :data:`MIN_INTERVALS` chunks, nothing identified and ``notes`` saying why.
         """
         if self.samples and not self.with_torque:
             return Identification(notes=("no applied torque in the data: m, b, fC cannot be identified (fC "
@@ -271,32 +196,62 @@ class Identifier:
             return Identification(notes=("no velocity in the data: m and b are not identifiable from positions "
                                          "of a closed P loop; fC follows from the envelope when kp is known",))
         pending = {name: eq.n + (eq.chunk is not None) for name, eq in self.equations.items()}
-        solved = {}
-        for name, eq in self.equations.items():
-            saved = eq.state()
-            eq.close()  # the open chunk counts too (put back after: more samples may extend it)
-            sol = eq.solve()
-            eq.restore(saved)
-            if sol is not None:
-                solved[name] = (pending[name], sol)
+        solved = self._solve_all(pending, 0.0)
+        if solved:
+            # the velocity's noise for the errors-in-variables term: sigma-hat of the velocities, but no more
+            # than the best fit's residuals allow (a residual is m times the noise of the chunk's two ends;
+            # sigma-hat also takes up the motion's jerk where the data have no rest: 0.03 rad/s at point A
+            # noise-free, which would shift m by 1e-5)
+            _, theta, _, s2 = min(solved.values(), key=lambda sol: sol[3])
+            from_fit = math.sqrt(s2 / 2.0) / abs(theta[0]) if theta[0] != 0.0 else math.inf
+            velocity_std = min((self.velocity_noise.sigma() or 0.0) / WHITE_NOISE_SIGMA_RATIO, from_fit)
+            if velocity_std > 0.0:
+                solved = self._solve_all(pending, velocity_std)
         if not solved:
             n = max(pending.values())
             return Identification(n_intervals=n, notes=(f"{n} slip chunks with a known torque: at least "
                                                         f"{MIN_INTERVALS} are needed",))
-        # the reading of the torque with the smallest scatter ("equal" is right whatever the convention)
-        name = min(solved, key=lambda k: solved[k][1][2])
-        n, (theta, inv, s2) = solved[name]
-        dof = n - 3
-        half = t_quantile(dof) * np.sqrt(np.maximum(np.diag(s2 * inv), 0.0))
+        return self._combine(solved)
+
+    def _solve_all(self, pending: dict[str, int], velocity_std: float) -> dict[str, tuple]:
+        """reading -> (chunks, theta, covariance, residual variance) of every reading that can be solved."""
+        solved = {}
+        for name, eq in self.equations.items():
+            saved = eq.state()
+            eq.close()  # the open chunk counts too (put back after: more samples may extend it)
+            sol = eq.solve(velocity_std)
+            eq.restore(saved)
+            if sol is not None:
+                solved[name] = (pending[name], *sol)
+        return solved
+
+    def _combine(self, solved: dict[str, tuple]) -> Identification:
+        """The estimate from the readings of the torque that fit the data (see :func:`consistent_readings`)."""
+        names = consistent_readings({name: (n - 3, s2) for name, (n, _, _, s2) in solved.items()})
+        thetas = np.array([solved[name][1] for name in names])
+        variances = np.array([np.maximum(np.diag(solved[name][2]), 1e-300) for name in names])
+        halves = np.array([t_quantile(solved[name][0] - 3) for name in names])[:, None] * np.sqrt(variances)
+        low, high = np.min(thetas - halves, axis=0), np.max(thetas + halves, axis=0)
+        first = names[0]  # the best fit
+        n, theta, cov, s2 = solved[first]
+        if len(names) > 1:
+            # the data cannot tell these readings apart: their precision-weighted mean, within the hull of
+            # their intervals (the truth is within the right reading's)
+            theta = np.sum(thetas / variances, axis=0) / np.sum(1.0 / variances, axis=0)
+            notes = ["torque between samples: the data fit " + " or ".join(f"'{k}'" for k in names)
+                     + " alike; the intervals span all of them"]
+        else:
+            notes = [f"torque between samples: {CONVENTIONS[first]}"]
         m, b, fc = (float(value) for value in theta)
-        notes = [f"torque between samples: {CONVENTIONS[name]}"]
         if m <= 0.0:
             notes.append(f"identified inertia {m:.3g} kg m^2 is not positive: the data do not fit Eq. 1")
         if b < 0.0 or fc < 0.0:
             notes.append("a negative damping or friction was identified: check the torque's sign and units")
-        ci = [(value - w, value + w) for value, w in zip((m, b, fc), half)]
-        return Identification(m, b, fc, ci[0], ci[1], ci[2], n, math.sqrt(s2), tuple(notes),
-                              np.asarray(s2 * inv))
+        ci = [(float(lo), float(hi)) for lo, hi in zip(low, high)]
+        # the residual as a torque: a chunk's over its length, rms (sums[5]: the closed chunks' lengths squared)
+        lengths = self.equations[first].sums[5]
+        residual_std = math.sqrt(s2 * n / lengths) if lengths > 0.0 else None
+        return Identification(m, b, fc, ci[0], ci[1], ci[2], n, residual_std, tuple(notes), np.asarray(cov))
 
 
 def identify(t: np.ndarray, x: np.ndarray, v: np.ndarray | None, u: np.ndarray | None) -> Identification:
