@@ -13,7 +13,8 @@ Everything here is testable without a ROS graph.
   over any real elapsed time with the held torque (realtime mode).
 * :class:`ControllerLogic` is the P law (:meth:`ControlParameters.command`) plus
   the one-command-per-sample bookkeeping of the sim-mode lockstep.
-* :class:`PeriodStats` measures achieved periods (mean, p99, max, late, missed).
+* :class:`PeriodStats` measures achieved periods (mean, p99, max, late, missed) over a :class:`SlidingWindow`
+  (a numpy ring buffer: summarised on the loop's thread in a tenth of a deque's time).
 * :class:`DelayStats` measures the loop's delay (realtime: state sample -> torque at the disk).
 * The monitor's :class:`MonitorLogic` is in :mod:`sdfric_ros.ros.monitor_logic`: not imported here, so that
   plant and controller load neither the estimator nor scipy (a lighter process starts and exits faster).
