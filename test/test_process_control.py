@@ -223,3 +223,19 @@ def _started_python(name: str, code: str, log_dir) -> harness.Proc:
     while "up" not in proc.output() and time.monotonic() < deadline:
         time.sleep(0.005)
     return proc
+
+
+def test_cpu_seconds_and_rss_of_a_process_and_of_one_that_is_gone():
+    """What the soak benchmark samples from /proc: a busy child's CPU time grows, a reaped pid reads None."""
+    child = subprocess.Popen([sys.executable, "-c", "import time\nend = time.process_time() + 0.3\n"
+                              "while time.process_time() < end: pass\nimport sys; sys.stdin.read()"],
+                             stdin=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 60
+        while (harness.cpu_seconds(child.pid) or 0.0) < 0.25:  # the child's own busy 0.3 s of CPU
+            assert time.monotonic() < deadline and child.poll() is None
+            time.sleep(0.01)
+        assert harness.rss_bytes(child.pid) > 1_000_000
+    finally:
+        child.communicate(b"")
+    assert harness.cpu_seconds(child.pid) is None and harness.rss_bytes(child.pid) is None

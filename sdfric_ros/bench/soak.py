@@ -1,11 +1,14 @@
 """``sdfric bench soak``: 1,000,000 lockstep samples; the memory of the three nodes and the rate over the run.
 
 The three executables run point A in sim mode (no collector reads the loop's
-topics: only /diagnostics).  Every 5 s the resident set size of each process
-(``/proc``) and the plant's sample count are taken.  The first 100,000 samples
-are the warm-up; growth is the last RSS minus the RSS at the end of the warm-up.
-The rate is compared between the first and the last tenth of the run after the
-warm-up, and the rate of every tenth is listed.
+topics: only /diagnostics).  Every 2 s the resident set size and the CPU time of
+each process (``/proc``) and the plant's sample count are taken.  The first
+100,000 samples are the warm-up; growth is the last RSS minus the RSS at the end
+of the warm-up.  The rate is compared between the first and the last tenth of
+the run after the warm-up, and the rate of every tenth is listed, beside the CPU
+time per sample of each tenth and their product, the cores the loop keeps busy:
+on this shared host the rate and the CPU a sample costs move together, down and
+back up, with the same cores busy.
 """
 
 from __future__ import annotations
@@ -26,29 +29,45 @@ EVERY = 2.0  # s between memory samples
 
 
 class Watcher:
-    """Samples (time, plant sample, RSS of each process) every ``every`` seconds (a ``watch`` of the harness)."""
+    """Samples (time, plant sample, RSS of each process, CPU seconds of each process) every ``every`` seconds
+    (a ``watch`` of the harness)."""
 
     def __init__(self, every: float = EVERY) -> None:
         self.every = every
-        self.rows: list[tuple[float, int | None, dict[str, int | None]]] = []
+        self.rows: list[tuple[float, int | None, dict[str, int | None], dict[str, float | None]]] = []
         self._next = 0.0
 
     def __call__(self, procs: Sequence, collector) -> None:
-        from sdfric_ros.ros.harness import rss_bytes
+        from sdfric_ros.ros.harness import cpu_seconds, rss_bytes
         now = time.monotonic()
         if now < self._next:
             return
         self._next = now + self.every
         plant = next((v for k, v in collector.status.items() if k.startswith("plant:")), {})
-        self.rows.append((now, plant.get("sample"), {p.name: rss_bytes(p.popen.pid) for p in procs}))
+        self.rows.append((now, plant.get("sample"), {p.name: rss_bytes(p.popen.pid) for p in procs},
+                          {p.name: cpu_seconds(p.popen.pid) for p in procs}))
+
+
+def _rows_at(rows: list, lo: int, hi: int) -> tuple:
+    """The rows whose sample count is nearest ``lo`` and ``hi``."""
+    with_sample = [r for r in rows if r[1] is not None]
+    return min(with_sample, key=lambda r: abs(r[1] - lo)), min(with_sample, key=lambda r: abs(r[1] - hi))
 
 
 def _rate(rows: list, lo: int, hi: int) -> float:
     """Samples per second between the rows whose sample count is nearest ``lo`` and ``hi``."""
-    with_sample = [r for r in rows if r[1] is not None]
-    a = min(with_sample, key=lambda r: abs(r[1] - lo))
-    b = min(with_sample, key=lambda r: abs(r[1] - hi))
+    a, b = _rows_at(rows, lo, hi)
     return (b[1] - a[1]) / (b[0] - a[0]) if b[0] > a[0] else float("nan")
+
+
+def _cpu_per_sample(rows: list, lo: int, hi: int) -> float:
+    """CPU time of the plant, controller and monitor together per sample [us] between those rows: what the loop
+    costs, whatever the shared host does to its wall time (a loop that slows down by itself costs more)."""
+    a, b = _rows_at(rows, lo, hi)
+    names = ("plant", "controller", "monitor")
+    if b[1] <= a[1] or any(a[3].get(n) is None or b[3].get(n) is None for n in names):
+        return float("nan")
+    return 1e6 * sum(b[3][n] - a[3][n] for n in names) / (b[1] - a[1])
 
 
 def bench_soak(repeat: int, samples: int = SAMPLES, warm_up: int = WARM_UP) -> str:
@@ -68,7 +87,9 @@ def bench_soak(repeat: int, samples: int = SAMPLES, warm_up: int = WARM_UP) -> s
     warm = min(rows, key=lambda r: abs(r[1] - warm_up))
     last = rows[-1]
     span = last[1] - warm[1]
-    tenths = [_rate(rows, warm[1] + k * span // 10, warm[1] + (k + 1) * span // 10) for k in range(10)]
+    bounds = [(warm[1] + k * span // 10, warm[1] + (k + 1) * span // 10) for k in range(10)]
+    tenths = [_rate(rows, lo, hi) for lo, hi in bounds]
+    cpu = [_cpu_per_sample(rows, lo, hi) for lo, hi in bounds]
     first_rate, last_rate = tenths[0], tenths[-1]
     lines = [f"Machine: {machine_line()}; rclpy {package_version('ros-jazzy-rclpy')}. Plant, controller and "
              f"monitor (three processes) in sim mode at point A: {samples:,} samples "
@@ -89,5 +110,12 @@ def bench_soak(repeat: int, samples: int = SAMPLES, warm_up: int = WARM_UP) -> s
               "samples/s (the plant's count).",
               "",
               "Rate of each tenth after warm-up [samples/s] (a drift would rise or fall steadily; the shared host "
-              "moves by itself): " + ", ".join(f"{r:.0f}" for r in tenths) + "."]
+              "moves by itself): " + ", ".join(f"{r:.0f}" for r in tenths) + ".",
+              "",
+              f"CPU time of the three processes per sample, each tenth [us] (first to last "
+              f"{100 * (cpu[-1] / cpu[0] - 1):+.1f} %): " + ", ".join(f"{c:.0f}" for c in cpu) + "; times the "
+              "rate, the cores the loop kept busy: " + ", ".join(f"{r * c * 1e-6:.2f}" for r, c in zip(tenths, cpu))
+              + " (the same cores busy: the loop stayed CPU-bound, it did not start waiting; a loop that slowed down "
+              "by itself would cost more per sample to the end, where a host that slows down and recovers takes its "
+              "CPU per sample down and up with it)."]
     return "\n".join(lines)

@@ -21,10 +21,10 @@ from typing import Callable, Iterable, Sequence
 
 from sdfric_ros.core.diagnostics import from_text, to_text
 from sdfric_ros.core.errors import RuntimeFailure
-from sdfric_ros.ros.processes import EXIT_POLL, CpuLoad, Proc, leader_exited, rss_bytes, start
+from sdfric_ros.ros.processes import EXIT_POLL, CpuLoad, Proc, cpu_seconds, leader_exited, rss_bytes, start
 
 __all__ = ["Domain", "allocate_domain", "ros_env", "node_command", "Stop", "signal_stops", "Samples", "Collector",
-           "LoopRun", "run_loop", "run_realtime", "Proc", "EXIT_POLL", "leader_exited", "rss_bytes", "CpuLoad",
+           "LoopRun", "run_loop", "run_realtime", "Proc", "EXIT_POLL", "leader_exited", "rss_bytes", "cpu_seconds", "CpuLoad",
            "start"]  # the process helpers live in sdfric_ros.ros.processes
 
 DOMAIN_RANGE = range(10, 40)

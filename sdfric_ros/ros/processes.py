@@ -15,7 +15,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["Proc", "EXIT_POLL", "leader_exited", "rss_bytes", "CpuLoad", "start"]
+__all__ = ["Proc", "EXIT_POLL", "leader_exited", "rss_bytes", "cpu_seconds", "CpuLoad", "start"]
 
 
 @dataclass
@@ -96,6 +96,16 @@ def rss_bytes(pid: int) -> int | None:
     except OSError:
         return None
     return None
+
+
+def cpu_seconds(pid: int) -> float | None:
+    """The CPU time a live process has used, user + system [s] (Linux ``/proc``), None once it is gone."""
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            fields = fh.read().rsplit(")", 1)[1].split()  # after the command name, which may hold spaces
+    except (OSError, IndexError):
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 class CpuLoad:
