@@ -3,6 +3,8 @@ read at 1 kHz from a controller at another period, or at the loop's own period i
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -101,3 +103,14 @@ def test_consistent_readings_keep_those_within_the_f_quantile():
     assert consistent_readings({"held": (50, 1.0e-12), "interval": (50, 1.3e-12)}) == ["held", "interval"]
     assert consistent_readings({"held": (50, 1.0e-12), "interval": (50, 3.0e-12)}) == ["held"]
     assert consistent_readings({"equal": (500, 0.0), "held": (50, 1e-30)}) == ["equal"]
+
+
+def test_values_beyond_a_floats_range_are_not_identified_and_say_so():
+    """An effort of 1e200 N m (a hostile or mis-scaled bag): the normal equations overflow; no numpy warning, no
+    value, a note."""
+    m, b, fc, kp, tau, run = _random_disks(23, 1)[0]
+    t, x, v, u = _samples((m, b, fc, kp, tau, run), "held")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        ident = identify(t, x, v, u * 1e200)
+    assert ident.inertia is None and "overflow" in ident.notes[0]

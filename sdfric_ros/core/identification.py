@@ -195,6 +195,9 @@ class Identifier:
         if self.samples and not self.with_velocity:
             return Identification(notes=("no velocity in the data: m and b are not identifiable from positions "
                                          "of a closed P loop; fC follows from the envelope when kp is known",))
+        if not all(math.isfinite(value) for eq in self.equations.values() for value in eq.sums):
+            return Identification(notes=("the torque, velocity or position products overflow a float (values "
+                                         "beyond ~1e150): m, b, fC not identified",))
         pending = {name: eq.n + (eq.chunk is not None) for name, eq in self.equations.items()}
         solved = self._solve_all(pending, 0.0)
         if solved:
@@ -237,7 +240,8 @@ class Identifier:
         if len(names) > 1:
             # the data cannot tell these readings apart: their precision-weighted mean, within the hull of
             # their intervals (the truth is within the right reading's)
-            theta = np.sum(thetas / variances, axis=0) / np.sum(1.0 / variances, axis=0)
+            weights = np.min(variances, axis=0) / variances  # 1 for the most precise (no overflow at var 0)
+            theta = np.sum(weights * thetas, axis=0) / np.sum(weights, axis=0)
             notes = ["torque between samples: the data fit " + " or ".join(f"'{k}'" for k in names)
                      + " alike; the intervals span all of them"]
         else:
