@@ -12,8 +12,9 @@ import numpy as np
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
+from sdfric_ros.bench.estimator import exact_amplitudes as bench_exact_amplitudes
 from sdfric_ros.core.config import load_config
-from sdfric_ros.core.simulator import REVERSAL, STICK, SimulationResult, simulate
+from sdfric_ros.core.simulator import SimulationResult, simulate
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 PAPER = load_config()
@@ -38,8 +39,7 @@ class Drive:
 
 def exact_amplitudes(run: SimulationResult, x0: float = 0.4) -> np.ndarray:
     """The signed half-cycle amplitudes of the exact simulation (its reversal and stick events), A_0 > 0."""
-    xs = [x0] + [e.x for e in run.events if e.kind in (REVERSAL, STICK)]
-    return math.copysign(1.0, x0) * np.array([((-1) ** k) * v for k, v in enumerate(xs)])
+    return bench_exact_amplitudes(run, x0)
 
 
 def drive(point: str, *, duration: float = 3.0, rate: float = 1000.0, sigma: float = 0.0,

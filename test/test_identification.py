@@ -15,7 +15,6 @@ from sdfric_ros.core.parameters import ControlParameters, DiskParameters, Initia
 from sdfric_ros.core.simulator import simulate
 
 
-
 def _random_disks(seed: int, n: int) -> list[tuple]:
     """(m, b, fC, kp, tau, run) of ``n`` random loops (``sdfric bench estimator``'s random disks)."""
     rng = np.random.default_rng(seed)

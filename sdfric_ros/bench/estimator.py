@@ -55,9 +55,7 @@ def _run(point: str):
     p = paper.point(point)
     control = paper.control(p)
     run = simulate(paper.disk, control, paper.initial, DURATION)
-    t = np.arange(0.0, DURATION, 1.0 / RATE)
-    x, v = run.dense(t)
-    u = run.u[np.minimum((t / p.sample_period + 1e-9).astype(np.int64), run.n_samples - 1)]
+    t, x, v, u = loop_samples(control, run, "1kHz", DURATION)
     amplitudes = exact_amplitudes(run, paper.initial.position)
     truth = fit_map(amplitudes)
     expected = predicted_envelope(paper.disk, control, 0.4).envelope
@@ -202,10 +200,10 @@ def _random_disk(rng: np.random.Generator):
     drawn = random_loop(rng)
     if drawn is None:
         return None
-    _, _, x0, run = drawn
+    _, control, x0, run = drawn
     truth = fit_map(exact_amplitudes(run, x0))
-    t = np.arange(0.0, 4.0, 1.0 / RATE)
-    return t, run.dense(t)[0], point_class(truth.r, truth.c, truth.first_amplitude)[0]
+    t, x, _, _ = loop_samples(control, run, "1kHz")
+    return t, x, point_class(truth.r, truth.c, truth.first_amplitude)[0]
 
 
 def _random_disks_table() -> list[str]:

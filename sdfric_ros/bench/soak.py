@@ -61,8 +61,8 @@ def _rate(rows: list, lo: int, hi: int) -> float:
 
 
 def _cpu_per_sample(rows: list, lo: int, hi: int) -> float:
-    """CPU time of the plant, controller and monitor together per sample [us] between those rows: what the loop
-    costs, whatever the shared host does to its wall time (a loop that slows down by itself costs more)."""
+    """CPU time of the plant, controller and monitor together per sample [us] between those rows (on this shared
+    host it moves with the host's speed too: measured, it rose and fell back with the rate)."""
     a, b = _rows_at(rows, lo, hi)
     names = ("plant", "controller", "monitor")
     if b[1] <= a[1] or any(a[3].get(n) is None or b[3].get(n) is None for n in names):
