@@ -356,3 +356,20 @@ def test_a_vertex_through_few_counts_carries_their_error():
             z.append((peak - 0.3) / (error * quantum / np.sqrt(12.0)))
     z = np.array(z)
     assert z.size > 300 and np.sqrt(np.mean(z * z)) < 1.25, (z.size, np.sqrt(np.mean(z * z)))
+
+
+def test_the_stop_is_the_vertex_of_the_approach_and_needs_it_above_the_noise():
+    from sdfric_ros.core.extrema import refine_stop
+    t = np.arange(400) * 1e-3
+    rng = np.random.default_rng(3)
+    # a damped approach (deceleration falling with the speed: a cubic term), stopping at 0.2345 s
+    s = np.maximum(0.2345 - t, 0.0)
+    x = 0.05 + 2e-4 * s ** 2 + 1e-3 * s ** 3
+    noisy = x + 1e-8 * rng.standard_normal(t.size)
+    band_entry = float(t[np.argmax(np.abs(noisy - 0.05) <= 4e-8)])
+    assert band_entry < 0.225  # the band is entered 10 ms before the stop
+    assert refine_stop(t, noisy, band_entry, 0.05, 1e-8, 3e-5) == pytest.approx(0.2345, abs=1e-3)
+    assert refine_stop(t, x, band_entry, 0.05, 0.0, 3e-5) is None  # exact data: the band's entry is the stop
+    assert refine_stop(t, x + 1e-5 * rng.standard_normal(t.size), band_entry, 0.05, 1e-5, 3e-5) is None
+    kinked = np.where(t < 0.2345, x, 0.05 + 3e-6 * (t - 0.2345))  # no rest after it: no parabola, no stop
+    assert refine_stop(t, kinked + 1e-8 * rng.standard_normal(t.size), band_entry, 0.05, 1e-8, 3e-5) is None

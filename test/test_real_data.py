@@ -14,7 +14,9 @@ from sdfric_ros.bags.joint_reader import joint_series
 from sdfric_ros.bags.reader import read_bag
 from sdfric_ros.core.envelope import estimate_envelope
 from sdfric_ros.core.halfcycle_fit import fit_map
+from sdfric_ros.core.parameters import ControlParameters, DiskParameters, InitialState
 from sdfric_ros.core.point_analysis import predicted_envelope
+from sdfric_ros.core.simulator import simulate
 from sdfric_ros.ros.monitor_logic import MonitorLogic
 
 from drive_bags import EXPECTED, PAPER, drive, exact_amplitudes, loop_parameters, write_bag
@@ -112,6 +114,27 @@ def test_t_rest_is_the_exact_stop_in_every_noise_draw():
             d = drive(point, sigma=1e-6, seed=1000 * seed + 7)
             e = estimate_envelope(d.t, d.x)
             assert e.t_rest == pytest.approx(stop, abs=5e-3), (point, seed)
+
+
+def test_t_rest_is_the_exact_stop_after_a_slow_approach():
+    """A disk that creeps to its stop (deceleration 0.017 rad/s^2: the last 3 urad take 19 ms) enters the rest
+    band long before it stops; the stop is where the fitted approach ends (the band's entry was 9-24 ms early
+    in each of these 18 draws)."""
+    disk, control = DiskParameters(2.14e-4, 6.21e-4, 2.1e-3, 2.1e-3), ControlParameters(8e-4, 0.104)
+    run = simulate(disk, control, InitialState(-0.68, 0.0), 4.0)
+    t = np.arange(0.0, 4.0, 1e-3)
+    x, _ = run.dense(t)
+    for seed in range(6):
+        rng = np.random.default_rng(seed)
+        zero = rng.uniform(0.0, 1.0)
+        for sensor in ("noise", 2**20, 2**22):
+            if sensor == "noise":
+                y = x + 1e-6 * rng.standard_normal(t.size)
+            else:
+                q = 2 * np.pi / sensor
+                y = q * np.round(x / q + zero) - zero * q
+            e = estimate_envelope(t, y)
+            assert e.t_rest == pytest.approx(run.t_rest, abs=5e-3), (seed, sensor)
 
 
 @pytest.mark.parametrize("point", ("A", "C", "D", "E"))

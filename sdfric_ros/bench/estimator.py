@@ -36,6 +36,7 @@ ENCODERS = ((10, 0.0), (12, 0.0), (12, 0.3), (16, 0.3), (20, 0.0), (8, 0.0))
 SEEDS = 20
 RANDOM_DISKS = 200
 RANDOM_IDENTIFIED = 100
+RANDOM_RESTS = 100
 RANDOM_SENSORS = (("sigma 1e-5 rad", 1e-5, 0, 0.0), ("sigma 1e-4 rad", 1e-4, 0, 0.0), ("sigma 1e-3 rad", 1e-3, 0, 0.0),
                   ("2^10", 0.0, 10, 0.0), ("2^12 + flicker", 0.0, 12, 0.3), ("2^16 + flicker", 0.0, 16, 0.3),
                   ("2^8", 0.0, 8, 0.0))
@@ -173,6 +174,7 @@ def bench_estimator(repeat: int) -> str:
                   "wrong " + " / ".join(str(sum(c[key] for _, c in outside)) for key in ("right", "undecided", "wrong"))
                   + ("; wrong in " + ", ".join(wrong) if wrong else "") + "."]
     lines += _random_disks_table()
+    lines += _random_rest_line()
     lines += _identification_table(data)
     lines += ["", f"Wall time of this suite: {time.perf_counter() - t0:.0f} s."]
     return "\n".join(lines)
@@ -228,6 +230,30 @@ def _random_disks_table() -> list[str]:
                 "after four amplitudes or more), 1 kHz, one draw per sensor; class right / undecided / wrong "
                 "against the class of the exact run's own amplitudes: "
                 + "; ".join(f"{label} {r} / {u} / {w}" for label, (r, u, w) in counts.items()) + "."]
+
+
+def _random_rest_line() -> list[str]:
+    """t_rest against the exact stop on random disks, for issue 10's sensors (sigma <= 1e-6, N >= 2^20)."""
+    rng = np.random.default_rng(2028)
+    sensors = (("sigma 1e-6 rad", 1e-6, 0), ("2^20", 0.0, 20), ("2^22", 0.0, 22))
+    errors: dict[str, list[float]] = {label: [] for label, *_ in sensors}
+    disks = 0
+    with Progress("random rests") as bar:
+        while disks < RANDOM_RESTS:
+            drawn = random_loop(rng)
+            if drawn is None:
+                continue
+            _, control, _, run = drawn
+            disks += 1
+            t, x, _, _ = loop_samples(control, run, "1kHz")
+            for label, sigma, bits in sensors:
+                e = estimate_envelope(t, _distort(x, rng, sigma, bits))
+                errors[label].append(math.inf if e.t_rest is None else abs(e.t_rest - run.t_rest) * 1e3)
+            bar(disks / RANDOM_RESTS)
+    parts = [f"{label} {sum(v <= 5.0 for v in errors[label])} within 5 ms, 95th percentile "
+             f"{np.percentile(errors[label], 95):.1f} ms, largest {max(errors[label]):.1f} ms" for label, *_ in sensors]
+    return ["", f"Random disks ({RANDOM_RESTS} drawn as above), t_rest against the exact run's last stop: "
+                + "; ".join(parts) + "."]
 
 
 def loop_samples(control: ControlParameters, run, convention: str, duration: float = 4.0

@@ -19,9 +19,9 @@ Real sensor data (docs/design.md, "Envelope estimation on measured data"):
   sigma-hat).  The first reversal of a run waits for the first noise window.
 * **Rest first.** The disk is at rest once ``rest_time`` of samples span less
   than the hysteresis; then the robust centre (median) and scale (MAD) of that
-  window fix the rest position, ``t_rest`` is where the samples entered the band
-  about it for good, and no reversal is counted during the rest, however long.
-  The rest position is the last extremum.
+  window fix the rest position, ``t_rest`` is where the approach ends (a fitted parabola's vertex,
+  :func:`~sdfric_ros.core.extrema.refine_stop`, else where the samples entered the band for good), no
+  reversal counts during the rest, however long; the rest position is the last extremum.
 * **Extrema** are refined by a least-squares parabola through the samples within
   ``2 h`` of the extreme (three at least); on a plateau of equal samples (an
   encoder count) the extreme is the plateau's middle.  Data that begin mid-swing
@@ -61,8 +61,8 @@ from typing import Iterable
 import numpy as np
 
 from sdfric_ros.core.contracts import Envelope
-from sdfric_ros.core.extrema import (FLOOR, MIN_RELATIVE_ERROR, RestWindow, refine_extreme, rest_span,
-                                    rest_window, starts_in_motion)
+from sdfric_ros.core.extrema import (FLOOR, MIN_RELATIVE_ERROR, RestWindow, refine_extreme, refine_stop,
+                                    rest_span, rest_window, starts_in_motion)
 from sdfric_ros.core.halfcycle_fit import GROWTH_FACTOR, LINEAR_BAND, fit_map, point_class
 from sdfric_ros.core.halfcycles import (EnvelopeEstimate, _amplitudes, _buffer_window, _data_centre, _Extreme,
                                        _from_fit, _rest_error, _Run)
@@ -192,26 +192,21 @@ class EnvelopeEstimator:
     def start_run(self) -> None:
         """End the current run (a reset known from outside the data); the next sample starts a new one."""
         if self._run.n:
-            self._run.end = "reset"
-            self.finished.append(self._estimate(self._run))
-            if len(self.finished) > MAX_RUNS:
-                del self.finished[0]
-            self._run = self._new_run(0.0)
-            self._run.first_index = self.n
+            self._end_run("reset", 0.0, self.n)
 
     def _new_run(self, t0: float) -> _Run:
         run = _Run(self.n_runs, t0, self.n - 1 if self.n else 0)
         self.n_runs += 1
         return run
 
-    def _end_run(self, reason: str, t: float) -> None:
-        run = self._run
-        run.end = reason
-        self.finished.append(self._estimate(run))
+    def _end_run(self, reason: str, t: float, first_index: int | None = None) -> None:
+        """Finish the current run; the next starts at ``t`` with ``first_index`` (default this sample)."""
+        self._run.end = reason
+        self.finished.append(self._estimate(self._run))
         if len(self.finished) > MAX_RUNS:
             del self.finished[0]
         self._run = self._new_run(t)
-        self._run.first_index = self.n - 1  # this sample (already counted) is the new run's first
+        self._run.first_index = self.n - 1 if first_index is None else first_index
 
     def _feed(self, t: float, x: float) -> None:
         t = float(t)
@@ -366,6 +361,11 @@ class EnvelopeEstimator:
         run.centre, run.rest_scale, run.band, run.t_rest = centre, rest.scale, band, t_rest
         run.exit = max(self._h, 10.0 * rest.scale, 3.0 * quantum, band)
         self._last_extremum(run, rest, quantum, window.size)
+        before = [e for e in run.extrema if e[0] < t_rest]  # the reported stop: where the approach ends (a slow
+        if before:  # one enters the band early), fitted from the last reversal before the band
+            times, xs = _buffer_window(self._buffer, before[-1][0], t, run.first_index)
+            run.t_stop = refine_stop(times, xs, t_rest, centre, max(rest.scale, quantum / math.sqrt(12.0)),
+                                     abs(before[-1][1] - centre))
 
     def _last_extremum(self, run: _Run, rest: RestWindow, quantum: float, n_window: int) -> None:
         """At the start of a rest: which reversal ends the run, and how uncertain the last amplitude is.
@@ -447,7 +447,7 @@ class EnvelopeEstimator:
             final, spread = False, max(spread, abs(run.extrema[-1][1] - run.centre))
         t0 = run.t0
         common = dict(amplitudes=tuple(amplitudes), amplitude_times=tuple(t - t0 for t in times),
-                      t_rest=None if run.t_rest is None else run.t_rest - t0,
+                      t_rest=None if run.t_rest is None else (run.t_rest if run.t_stop is None else run.t_stop) - t0,
                       x_rest=run.centre if run.at_rest else None, n_samples=run.n, noise_std=sigma,
                       quantum=quantum, hysteresis=self._h, setpoint=setpoint, setpoint_estimated=estimated,
                       warnings=tuple(warnings), run=run.index, t_start=t0, end=run.end)

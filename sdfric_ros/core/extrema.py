@@ -21,8 +21,9 @@ from sdfric_ros.core.halfcycles import _kinked_vertex, _least_squares3, _plausib
 __all__ = ["REFINE_WIDTH", "REFINE_FRACTION", "LATTICE_COUNTS", "LATTICE_FRACTION", "MIN_RELATIVE_ERROR",
            "LATTICE_LEVEL_ERROR", "LATTICE_FEW_COUNTS",
            "FLOOR", "START_REACH", "START_SPAN", "START_TOLERANCE", "START_RELATIVE",
-           "START_SCATTER", "REST_HALF_CYCLES", "RestWindow", "refine_extreme", "starts_in_motion", "rest_span",
-           "rest_window"]
+           "START_SCATTER", "REST_HALF_CYCLES", "STOP_FRACTION", "STOP_SIGNAL", "STOP_SCATTER",
+           "STOP_CANDIDATES", "STOP_SAMPLES", "RestWindow",
+           "refine_extreme", "refine_stop", "starts_in_motion", "rest_span", "rest_window"]
 
 #: Extrema are refined over the samples where the parabola drops by up to this many hysteresis widths ...
 REFINE_WIDTH = 3.0
@@ -55,6 +56,17 @@ START_TOLERANCE = 0.5
 #: the parabola's start.
 START_RELATIVE = 1e-3
 START_SCATTER = 2.0
+
+#: The stop of a rest is fitted over the approach within this fraction of the last half swing of the rest ...
+STOP_FRACTION = 0.5
+#: ... where the approach rises at least this many samples' errors above the rest (else it is not seen) ...
+STOP_SIGNAL = 8.0
+#: ... and the fit's residual scatter stays within this many samples' errors (else no parabola: a misfit);
+STOP_SCATTER = 2.0
+#: the stop is searched among at most about this many sample times, then between the best one's neighbours,
+STOP_CANDIDATES = 200
+#: in at most about this many samples (a longer approach and rest are thinned out evenly).
+STOP_SAMPLES = 2000
 
 Sample = tuple[float, float, int]  # (time [s], angle [rad], index of the sample in the whole stream)
 
@@ -314,3 +326,107 @@ def rest_window(times: np.ndarray, window: np.ndarray, quantum: float, value_ran
     if scale == 0.0 and quantum > 0.0:  # most samples on one count (an encoder's flicker): the window's range
         band = max(band, value_range)
     return RestWindow(centre, scale, band)
+
+
+def refine_stop(times: np.ndarray, xs: np.ndarray, t_band: float, centre: float, one_error: float,
+                swing: float) -> float | None:
+    """When the disk stopped: the vertex ``t_s`` of ``X + c s^2 + e s^3``, ``s = max(t_s - t, 0)``, fitted through
+    the approach and the rest (the cubic: the deceleration changes with the velocity, viscous damping).
+
+    A disk that sticks decelerates to zero velocity, so just before the stop its angle is a parabola whose
+    vertex is the stop, and after it a constant.  Where that approach is slow, its last samples lie inside
+    the rest band long before the stop (``t_band``, where the samples entered the band for good, is then
+    early by the time the approach spends within the noise); the fit puts the stop where the motion ends,
+    whichever side of ``t_band`` it lies.  The widest approach within :data:`STOP_FRACTION` of the swing
+    (halved while the fit's scatter exceeds the noise) is used, with as many rest samples after it (ten at
+    least); on an encoder lattice the counts' rounding is the noise.
+
+    Parameters
+    ----------
+    times, xs : numpy.ndarray
+        The samples after the last reversal up to now [s], [rad] (the rest window among them).
+    t_band : float
+        Where the samples entered the rest band for good [s].
+    centre : float
+        The rest position [rad].
+    one_error : float
+        One sample's standard error (the rest's noise scale, or an encoder's q/sqrt(12)) [rad]; 0 (exact data):
+        no fit, ``t_band`` is the sample at the stop.
+    swing : float
+        The distance from the last reversal to the rest position [rad]: the approach is fitted within
+        :data:`STOP_FRACTION` of it.
+
+    Returns
+    -------
+    float or None
+        t_s [s]; None where the approach is not seen above the noise (:data:`STOP_SIGNAL`), is no parabola
+        (:data:`STOP_SCATTER`) or has fewer than three samples.
+
+    Examples
+    --------
+    >>> t = np.arange(200) * 1e-3
+    >>> x = 0.01 + 0.02 * np.minimum(t - 0.1234, 0.0) ** 2 + 1e-7 * np.cos(9e3 * t)
+    >>> round(refine_stop(t, x, 0.09, 0.01, 1e-7, 0.01), 4)
+    0.1234
+    """
+    if one_error <= 0.0 or times.size < 6:
+        return None
+    k = int(np.searchsorted(times, t_band))
+    fraction = STOP_FRACTION
+    while True:  # the widest approach the model fits within the noise (a long one is no parabola)
+        first = k
+        while first > 0 and abs(xs[first - 1] - centre) <= fraction * swing:
+            first -= 1
+        if k - first < 3:
+            return None
+        end = min(times.size, k + max(k - first, 10))
+        step = max(1, (end - first) // STOP_SAMPLES)  # a long approach: every step-th sample is enough
+        t, x = times[first:end:step], xs[first:end:step]
+        t_s = _stop_search(t, x, t[2::max(1, (t.size - 2) // STOP_CANDIDATES)])
+        level, curvature, sse = _stop_fit(t, x, t_s)
+        side = 1.0 if x[0] > level else -1.0
+        if side * curvature <= 0.0 or side * (x[0] - level) < STOP_SIGNAL * one_error:
+            return None
+        if math.sqrt(sse / max(t.size - 4, 1)) <= STOP_SCATTER * one_error:
+            return t_s
+        fraction *= 0.5
+
+
+def _stop_fit(t: np.ndarray, x: np.ndarray, t_s: float) -> tuple[float, float, float]:
+    """``(X, c, squared residuals)`` of the least-squares ``X + c s^2 + e s^3``, ``s = max(t_s - t, 0)``: the
+    approach's deceleration changes with the velocity (viscous damping), hence the cubic term."""
+    s = np.maximum(t_s - t, 0.0)
+    X = np.column_stack([np.ones_like(s), s * s, s * s * s])
+    coef, *_ = np.linalg.lstsq(X, x, rcond=None)
+    res = x - X @ coef
+    return float(coef[0]), float(coef[1]), float(res @ res)
+
+
+def _stop_search(t: np.ndarray, x: np.ndarray, candidates: np.ndarray) -> float:
+    """The t_s of the least squares: the best of ``candidates`` (increasing sample times), then a golden section
+    between its neighbours."""
+    s = np.maximum(candidates[:, None] - t[None, :], 0.0)  # (candidates, samples)
+    s2 = s * s
+    s3 = s2 * s
+    moments = [np.full(candidates.size, float(t.size)), s2.sum(axis=1), s3.sum(axis=1), (s2 * s2).sum(axis=1),
+               (s2 * s3).sum(axis=1), (s3 * s3).sum(axis=1)]  # sums of s^0, s^2, s^3, s^4, s^5, s^6
+    G = np.stack([np.stack([moments[0], moments[1], moments[2]], axis=1),
+                  np.stack([moments[1], moments[3], moments[4]], axis=1),
+                  np.stack([moments[2], moments[4], moments[5]], axis=1)], axis=1)
+    rhs = np.stack([np.full(candidates.size, float(x.sum())), s2 @ x, s3 @ x], axis=1)
+    ok = np.abs(np.linalg.det(G)) > 1e-300
+    sse = np.full(candidates.size, np.inf)
+    if np.any(ok):
+        coef = np.linalg.solve(G[ok], rhs[ok][..., None])[..., 0]
+        sse[ok] = float(x @ x) - np.einsum("ki,ki->k", coef, rhs[ok])  # the normal equations' identity
+    best = int(np.argmin(sse))
+    lo, hi = float(candidates[max(best - 1, 0)]), float(candidates[min(best + 1, candidates.size - 1)])
+    golden = (math.sqrt(5.0) - 1.0) / 2.0
+    a, b = lo, hi
+    for _ in range(30):
+        m1, m2 = b - golden * (b - a), a + golden * (b - a)
+        if _stop_fit(t, x, m1)[2] < _stop_fit(t, x, m2)[2]:
+            b = m2
+        else:
+            a = m1
+    return 0.5 * (a + b)

@@ -133,7 +133,8 @@ class _Run:
     rest_scale: float = 0.0
     band: float = 0.0
     exit: float = math.inf
-    t_rest: float | None = None
+    t_rest: float | None = None  # where the samples entered the rest band for good
+    t_stop: float | None = None  # the fitted end of the approach (extrema.refine_stop), reported as t_rest
     final: tuple[float, float] | None = None  # the last extremum, set at rest (None: the last confirmed one)
     final_spread: float = 0.0  # how far the last reversal may lie from the rest position (unresolved creep)
     final_error: float = 1.0  # the rest position's standard error / one sample's
