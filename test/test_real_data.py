@@ -171,6 +171,22 @@ def test_two_runs_give_two_verdicts(tmp_path):
     assert d["runs"][1]["t_rest"] == pytest.approx(second.run.t_rest, abs=5e-3)
 
 
+def test_a_setpoint_outside_a_short_motion_is_a_warning_and_no_class():
+    """Two reversals and a stick about -1.49 rad, analysed about 0: too few reversals give the data's centre,
+    but the 'amplitudes' about 0 alternate in sign -- no class, and a warning naming the setpoint and the
+    motion (this was a confident 'convex' with no warning: the class about the true setpoint is concave)."""
+    disk, setpoint = DiskParameters(2.943e-4, 3.6e-5, 2.402e-2, 2.402e-2), -1.4948
+    run = simulate(disk, ControlParameters(5.561e-4, 0.9438, setpoint), InitialState(setpoint + 0.1706, 0.0), 4.0)
+    t = np.arange(0.0, 4.0, 1e-3)
+    x, _ = run.dense(t)
+    for seed in range(4):
+        y = x + 1e-5 * np.random.default_rng(seed).standard_normal(t.size)
+        off, right = estimate_envelope(t, y), estimate_envelope(t, y, setpoint=setpoint)
+        assert off.envelope == "undecided" and off.setpoint_estimated is None
+        assert "setpoint 0 rad is not the centre of the motion (-1.6" in off.warnings[0]
+        assert right.envelope == "concave" and not right.warnings
+
+
 def test_a_wrong_setpoint_is_a_warning_naming_both(tmp_path):
     a = _analyze(tmp_path, drive("A", sigma=1e-5), "bag", parameters=loop_parameters("A", setpoint=1.0))
     (warning,) = a.estimate.warnings

@@ -32,7 +32,10 @@ Real sensor data (docs/design.md, "Envelope estimation on measured data"):
   the run's first sample.
 * **Setpoint.** The data's own centre (the median of (e_k + 2 e_{k+1} + e_{k+2})/4
   over consecutive extrema) is compared with the given setpoint; a mismatch is a
-  warning, and the amplitudes are then measured about the data's centre.
+  warning, and the amplitudes are then measured about the data's centre.  Below
+  four reversals there is no centre: a motion not about the setpoint (a reversal
+  short of it, a rest farther from it than the last reversal) is then a warning
+  and ``undecided``.
 
 The estimator is incremental -- feed samples with :meth:`EnvelopeEstimator.update`
 (or arrays with :meth:`~EnvelopeEstimator.update_many`), read
@@ -56,6 +59,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from dataclasses import replace
 from typing import Iterable
 
 import numpy as np
@@ -64,8 +68,8 @@ from sdfric_ros.core.contracts import Envelope
 from sdfric_ros.core.extrema import (FLOOR, MIN_RELATIVE_ERROR, RestWindow, refine_extreme, refine_stop,
                                     rest_span, rest_window, starts_in_motion)
 from sdfric_ros.core.halfcycle_fit import GROWTH_FACTOR, LINEAR_BAND, fit_map, point_class
-from sdfric_ros.core.halfcycles import (EnvelopeEstimate, _amplitudes, _buffer_window, _data_centre, _Extreme,
-                                       _from_fit, _rest_error, _Run)
+from sdfric_ros.core.halfcycles import (EnvelopeEstimate, _amplitudes, _buffer_window, _Extreme, _from_fit,
+                                       _measured_about, _off_setpoint, _rest_error, _Run)
 from sdfric_ros.core.noise import LatticeEstimator, NoiseEstimator
 
 __all__ = ["LINEAR_BAND", "GROWTH_FACTOR", "K_SIGMA", "K_QUANTUM", "EnvelopeEstimate", "classify",
@@ -79,11 +83,10 @@ K_QUANTUM = 3.0
 BUFFER = 4096
 #: A velocity change this many times the run's largest so far (plus noise) is a jump: a new run.
 JUMP_FACTOR = 10.0
+#: A reversal short of the setpoint just before the rest is a creep within this many hysteresis widths of it.
+CREEP_HYSTERESES = 10.0
 #: Finished runs whose estimates are kept (the oldest are dropped beyond).
 MAX_RUNS = 1000
-#: A setpoint this far from the data's centre, relative to the first amplitude, is a mismatch.
-SETPOINT_TOLERANCE = 0.1
-
 classify = point_class  # the class of a (r, c) pair without intervals (theory)
 
 
@@ -426,25 +429,21 @@ class EnvelopeEstimator:
             kinds.append(-kinds[-1])
         sigma = self.noise_std()
         quantum = self.lattice.quantum()
-        warnings: list[str] = []
-        setpoint = self.setpoint
         # the centre from the reversals alone (a rest point anywhere in the stick band is no extremum of the
         # oscillation: with a wide band and few half-cycles it would pull the centre off)
-        estimated = _data_centre(list(run.extrema))
-        if estimated is not None and extrema:
-            first = abs(extrema[0][1] - estimated)
-            if abs(estimated - self.setpoint) > max(SETPOINT_TOLERANCE * first, 3.0 * (self._h or 0.0)):
-                warnings.append(f"the setpoint {self.setpoint:.6g} rad is not the data's centre "
-                                f"{estimated:.6g} rad: amplitudes measured about the data's centre")
-                setpoint = estimated
+        setpoint, estimated, warnings = _measured_about(list(run.extrema), self.setpoint, self._h or 0.0)
         amplitudes, times = _amplitudes(extrema, kinds, setpoint)
-        spread = run.final_spread
+        spread, creep, h = run.final_spread, 0.0, self._h or 0.0
         if final and len(amplitudes) >= 2 and amplitudes[-2] <= 0.0:
             # the last reversal did not cross the setpoint: the disk stuck there for good (no torque the stick
             # band allows restarts it), so the rest position ends no further half-cycle -- a creep of the noise
             # confirmed as that reversal just before the rest
             del amplitudes[-1], times[-1]
-            final, spread = False, max(spread, abs(run.extrema[-1][1] - run.centre))
+            creep = abs(run.extrema[-1][1] - run.centre)
+            final, spread = False, max(spread, creep)
+        off = None if estimated is not None or not extrema else \
+            _off_setpoint(amplitudes, extrema, final, h, creep <= CREEP_HYSTERESES * h, self.setpoint)
+        warnings += [off] if off else []  # no centre to measure about, and the motion is not about the setpoint
         t0 = run.t0
         common = dict(amplitudes=tuple(amplitudes), amplitude_times=tuple(t - t0 for t in times),
                       t_rest=None if run.t_rest is None else (run.t_rest if run.t_stop is None else run.t_stop) - t0,
@@ -452,7 +451,6 @@ class EnvelopeEstimator:
                       quantum=quantum, hysteresis=self._h, setpoint=setpoint, setpoint_estimated=estimated,
                       warnings=tuple(warnings), run=run.index, t_start=t0, end=run.end)
         if len(amplitudes) < 3:
-            h = self._h if self._h is not None else 0.0
             moved = run.n > 0 and run.x_max - run.x_min > h
             return EnvelopeEstimate(Envelope.TOO_FEW_CYCLES if moved else Envelope.REST, **common)
         a = np.asarray(amplitudes)
@@ -471,7 +469,8 @@ class EnvelopeEstimator:
             fit = fit_map(a, amplitude_std=amplitude_std, relative_std=relative)
             self._last_fit = (key, fit)
         # noise-free data (noise=0: an exact simulation) leave no doubt: the point estimate's class is the class
-        return _from_fit(fit, common, exact=self.fixed_noise == 0.0)
+        estimate = _from_fit(fit, common, exact=self.fixed_noise == 0.0)
+        return replace(estimate, envelope=Envelope.UNDECIDED) if off else estimate
 
 
 def estimate_envelope(t: np.ndarray, x: np.ndarray, *, setpoint: float = 0.0, hysteresis: float | None = None,

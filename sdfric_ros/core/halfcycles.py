@@ -307,6 +307,44 @@ def _data_centre(extrema: list[tuple[float, float]]) -> float | None:
     return float(np.median((e[:-2] + 2.0 * e[1:-1] + e[2:]) / 4.0))
 
 
+#: A setpoint this far from the data's centre, relative to the first amplitude, is a mismatch.
+SETPOINT_TOLERANCE = 0.1
+
+
+def _measured_about(reversals: list[tuple[float, float]], setpoint: float, h: float
+                    ) -> tuple[float, float | None, list[str]]:
+    """``(centre, data's centre, warnings)``: the amplitudes are measured about the given setpoint unless the
+    data's centre (:func:`_data_centre` of the reversals) is off it by more than :data:`SETPOINT_TOLERANCE` of
+    the first amplitude and ``3 h``; then about that centre, with a warning naming both."""
+    estimated = _data_centre(reversals)
+    if estimated is not None and reversals:
+        first = abs(reversals[0][1] - estimated)
+        if abs(estimated - setpoint) > max(SETPOINT_TOLERANCE * first, 3.0 * h):
+            return estimated, estimated, [f"the setpoint {setpoint:.6g} rad is not the data's centre "
+                                          f"{estimated:.6g} rad: amplitudes measured about the data's centre"]
+    return setpoint, estimated, []
+
+
+def _off_setpoint(amplitudes: list[float], extrema: list[tuple[float, float]], final: bool, h: float,
+                  creep: bool, setpoint: float) -> str | None:
+    """The warning where the motion is not about the setpoint the amplitudes are measured from, else None.
+
+    In a loop that pulls the disk towards the setpoint a reversal short of it is a stop, and the stop that
+    lasts lies inside the stick band, nearer than any reversal: every reversal but the last crosses it
+    (A_k > 0), at rest the rest lies no farther from it than the last reversal (within ``h``), and a last
+    reversal short of it is a ``creep`` of the noise just before the rest.  A setpoint outside the motion
+    breaks these where too few reversals give the data's centre (:func:`_measured_about`).
+    """
+    crossed = all(a > 0.0 for a in amplitudes[1:-1])  # A_0 >= 0 by its sign
+    nearer = not final or len(amplitudes) < 2 or abs(amplitudes[-1]) <= amplitudes[-2] + h
+    if crossed and nearer and creep:
+        return None
+    xs = [x for _, x in extrema]
+    return (f"the setpoint {setpoint:.6g} rad is not the centre of the motion ({min(xs):.6g} to {max(xs):.6g} rad: "
+            "a reversal short of it, or a rest farther from it than the last reversal) and too few reversals give "
+            "the data's centre: no class")
+
+
 def _amplitudes(extrema: list[tuple[float, float]], kinds: list[int], setpoint: float
                 ) -> tuple[list[float], list[float]]:
     """Signed amplitudes about ``setpoint``: maxima and minima alternate, A_0 > 0."""
