@@ -197,34 +197,34 @@ def random_loop(rng: np.random.Generator, duration: float = 4.0):
     return disk, control, x0, run
 
 
-def _random_disk(rng: np.random.Generator):
-    """A :func:`random_loop` sampled at :data:`RATE` for 4 s: t, x and the class of its exact amplitudes."""
-    drawn = random_loop(rng)
-    if drawn is None:
-        return None
-    _, control, x0, run = drawn
-    truth = fit_map(exact_amplitudes(run, x0))
-    t, x, _, _ = loop_samples(control, run, "1kHz")
-    return t, x, point_class(truth.r, truth.c, truth.first_amplitude)[0]
+def _random_runs(seed: int, n: int, label: str):
+    """``n`` :func:`random_loop` draws (the ones that do not come to rest skipped) from ``seed``, each with its
+    1 kHz samples, behind a progress bar: yields ``(rng, disk, control, x0, run, t, x)`` (the sensor's noise is
+    drawn from the same ``rng`` between draws)."""
+    rng = np.random.default_rng(seed)
+    disks = 0
+    with Progress(label) as bar:
+        while disks < n:
+            drawn = random_loop(rng)
+            if drawn is None:
+                continue
+            disks += 1
+            disk, control, x0, run = drawn
+            t, x, _, _ = loop_samples(control, run, "1kHz")
+            yield rng, disk, control, x0, run, t, x
+            bar(disks / n)
 
 
 def _random_disks_table() -> list[str]:
     """Right / undecided / wrong classes on random disks (cases no table row names), one draw per sensor."""
-    rng = np.random.default_rng(2026)
     counts = {label: [0, 0, 0] for label, *_ in RANDOM_SENSORS}
-    disks = 0
-    with Progress("random disks") as bar:
-        while disks < RANDOM_DISKS:
-            drawn = _random_disk(rng)
-            if drawn is None:
-                continue
-            t, x, expected = drawn
-            disks += 1
-            for label, sigma, bits, flicker in RANDOM_SENSORS:
-                e = estimate_envelope(t, _distort(x, rng, sigma, bits, flicker))
-                k = 0 if e.envelope == expected else 1 if e.envelope in ("undecided", "too_few_cycles") else 2
-                counts[label][k] += 1
-            bar(disks / RANDOM_DISKS)
+    for rng, _, _, x0, run, t, x in _random_runs(2026, RANDOM_DISKS, "random disks"):
+        truth = fit_map(exact_amplitudes(run, x0))
+        expected = point_class(truth.r, truth.c, truth.first_amplitude)[0]
+        for label, sigma, bits, flicker in RANDOM_SENSORS:
+            e = estimate_envelope(t, _distort(x, rng, sigma, bits, flicker))
+            k = 0 if e.envelope == expected else 1 if e.envelope in ("undecided", "too_few_cycles") else 2
+            counts[label][k] += 1
     return ["", f"Random disks ({RANDOM_DISKS} drawn log-uniformly: m 2e-5..3e-4 kg m^2, b 2e-5..1e-3 N m s, "
                 "fC 2e-3..3e-2 N m, kp 0.05..1.5 N m/rad, tau 0.2..5 ms, |x0| 0.1..1 rad; each at rest within 4 s "
                 "after four amplitudes or more), 1 kHz, one draw per sensor; class right / undecided / wrong "
@@ -234,22 +234,12 @@ def _random_disks_table() -> list[str]:
 
 def _random_rest_line() -> list[str]:
     """t_rest against the exact stop on random disks, for issue 10's sensors (sigma <= 1e-6, N >= 2^20)."""
-    rng = np.random.default_rng(2028)
     sensors = (("sigma 1e-6 rad", 1e-6, 0), ("2^20", 0.0, 20), ("2^22", 0.0, 22))
     errors: dict[str, list[float]] = {label: [] for label, *_ in sensors}
-    disks = 0
-    with Progress("random rests") as bar:
-        while disks < RANDOM_RESTS:
-            drawn = random_loop(rng)
-            if drawn is None:
-                continue
-            _, control, _, run = drawn
-            disks += 1
-            t, x, _, _ = loop_samples(control, run, "1kHz")
-            for label, sigma, bits in sensors:
-                e = estimate_envelope(t, _distort(x, rng, sigma, bits))
-                errors[label].append(math.inf if e.t_rest is None else abs(e.t_rest - run.t_rest) * 1e3)
-            bar(disks / RANDOM_RESTS)
+    for rng, _, _, _, run, t, x in _random_runs(2028, RANDOM_RESTS, "random rests"):
+        for label, sigma, bits in sensors:
+            e = estimate_envelope(t, _distort(x, rng, sigma, bits))
+            errors[label].append(math.inf if e.t_rest is None else abs(e.t_rest - run.t_rest) * 1e3)
     parts = [f"{label} {sum(v <= 5.0 for v in errors[label])} within 5 ms, 95th percentile "
              f"{np.percentile(errors[label], 95):.1f} ms, largest {max(errors[label]):.1f} ms" for label, *_ in sensors]
     return ["", f"Random disks ({RANDOM_RESTS} drawn as above), t_rest against the exact run's last stop: "
