@@ -326,18 +326,19 @@ def _measured_about(reversals: list[tuple[float, float]], setpoint: float, h: fl
 
 
 def _off_setpoint(amplitudes: list[float], extrema: list[tuple[float, float]], final: bool, h: float,
-                  creep: bool, setpoint: float) -> str | None:
+                  creep_near: bool, setpoint: float) -> str | None:
     """The warning where the motion is not about the setpoint the amplitudes are measured from, else None.
 
     In a loop that pulls the disk towards the setpoint a reversal short of it is a stop, and the stop that
     lasts lies inside the stick band, nearer than any reversal: every reversal but the last crosses it
     (A_k > 0), at rest the rest lies no farther from it than the last reversal (within ``h``), and a last
-    reversal short of it is a ``creep`` of the noise just before the rest.  A setpoint outside the motion
+    reversal short of it is a creep of the noise just before the rest (``creep_near``: it lay near the rest, or
+    there was none).  A setpoint outside the motion
     breaks these where too few reversals give the data's centre (:func:`_measured_about`).
     """
     crossed = all(a > 0.0 for a in amplitudes[1:-1])  # A_0 >= 0 by its sign
     nearer = not final or len(amplitudes) < 2 or abs(amplitudes[-1]) <= amplitudes[-2] + h
-    if crossed and nearer and creep:
+    if crossed and nearer and creep_near:
         return None
     xs = [x for _, x in extrema]
     return (f"the setpoint {setpoint:.6g} rad is not the centre of the motion ({min(xs):.6g} to {max(xs):.6g} rad: "
