@@ -224,15 +224,15 @@ def test_report_markdown_and_self_contained_html(tmp_path: Path, capsys) -> None
 
 @pytest.mark.parametrize("argv, needle", [
     (["chart", "--kind", "fig9"], "--kind"),
-    (["chart", "--kind", "dimensional", "--out", "/nonexistent-dir/x.png"], "--out"),
+    (["chart", "--kind", "dimensional", "--out", "missing-dir/x.png"], "--out"),
     (["chart", "--kind", "dimensional", "--out", "x.pdf"], ".png or .svg"),
     (["chart", "--kind", "simulated", "--grid", "1"], "--grid"),
     (["chart", "--kind", "simulated", "--grid", "abc"], "--grid"),
     (["chart", "--kind", "simulated", "--grid", "5000"], "--grid"),
     (["chart", "--kind", "dimensional", "--size", "20x20"], "--size"),
     (["chart", "--kind", "dimensional", "--width", "-3"], "--width"),
-    (["chart", "--kind", "dimensional", "--csv", "/nonexistent-dir/c.csv"], "--csv"),
-    (["simulate", "--point", "A", "--plot", "/nonexistent-dir/a.png"], "--plot '/nonexistent-dir/a.png'"),
+    (["chart", "--kind", "dimensional", "--csv", "missing-dir/c.csv"], "--csv"),
+    (["simulate", "--point", "A", "--plot", "missing-dir/a.png"], "--plot 'missing-dir/a.png'"),
     (["simulate", "--point", "A", "--plot", "a.jpg"], "--plot 'a.jpg': the extension must be .png or .svg"),
     (["report", "--out", "/dev/null"], "--out"),
 ])

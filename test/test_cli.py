@@ -86,7 +86,7 @@ BAD = [
     (("stability", "--tau", "1e-3", "--kp", "inf"), "--kp"),
     (("simulate", "--point", "Z"), "point"),
     (("simulate",), "--tau"),
-    (("points", "--config", "/nonexistent/x.yaml"), "does not exist"),
+    (("points", "--config", str(Path(__file__).parent / "data" / "missing" / "x.yaml")), "does not exist"),
     (("boundary", "--theta", "abc"), "--theta"),
     (("chartz",), "invalid choice"),
 ]

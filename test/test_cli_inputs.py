@@ -137,9 +137,9 @@ def test_a_huge_value_is_not_echoed_whole(capsys):
 
 @pytest.mark.parametrize("argv, needles", [
     (["loop", "--point", "A", "--params-file", str(CONFIG / "point_B.yaml")], ["either --point A or --params-file"]),
-    (["loop", "--params-file", "/nonexistent/p.yaml"], ["'/nonexistent/p.yaml' does not exist"]),
+    (["loop", "--params-file", "missing/p.yaml"], ["'missing/p.yaml' does not exist"]),  # in tmp_path
     (["bench", "sim", "--repeat", "-1"], ["--repeat = -1 is out of range: allowed 1 <= repeat <= 100"]),
-    (["bench", "sim", "--markdown", "/nonexistent/dir/B.md"], ["--markdown '/nonexistent/dir/B.md' cannot be written"]),
+    (["bench", "sim", "--markdown", "missing/dir/B.md"], ["--markdown 'missing/dir/B.md' cannot be written"]),
     (["bench", "foo"], ["argument SUITE: invalid choice: 'foo'"]),
     (["simulate", "--point", "A", "--dense", "0.001"], ["--dense DT sets the rows of --csv FILE"]),
     (["simulate", "--point", "A", "--plot", "x.jpg"], ["--plot 'x.jpg': the extension must be .png or .svg"]),
