@@ -65,6 +65,29 @@ def test_random_disks_are_identified_within_their_intervals(convention):
     assert np.all(covered >= 0.9 * claimed), (covered, claimed)
 
 
+@pytest.mark.parametrize("convention", ["1kHz", "interval"])
+def test_a_disk_at_rest_within_a_third_of_a_second_is_identified_within_its_intervals(convention):
+    """Random disks that come to rest within 0.3 s (100-300 samples, 6-19 slip chunks): identified, m, b, fC
+    inside their 95 % intervals on >= 90 % and within 1 % on >= 85 % (now 20 and 19 of 20 identified; before, a
+    floor of 20 chunks left 9 and 7 unidentified)."""
+    short = [disk for disk in _random_disks(6, 120) if disk[5].t_rest < 0.3][:20]
+    assert len(short) == 20
+    rng = np.random.default_rng(1)
+    claimed, within, covered = 0, np.zeros(3), np.zeros(3)
+    for disk in short:
+        ident = _identified(disk, convention, rng)
+        values = (ident.inertia, ident.viscous_damping, ident.coulomb_friction)
+        if None in values:
+            continue
+        claimed += 1
+        cis = (ident.inertia_ci, ident.viscous_damping_ci, ident.coulomb_friction_ci)
+        within += [abs(value / true - 1) <= 0.01 for value, true in zip(values, disk[:3])]
+        covered += [ci is not None and ci[0] <= true <= ci[1] for ci, true in zip(cis, disk[:3])]
+    assert claimed >= 17
+    assert np.all(covered >= 0.9 * claimed), (covered, claimed)
+    assert np.all(within >= 0.85 * claimed), (within, claimed)
+
+
 @pytest.mark.parametrize("convention", ["interval", "held"])
 def test_exact_data_are_identified_exactly_in_either_convention(convention):
     """Noise-free, the right reading's residuals vanish: m exact, whichever convention the effort follows."""
@@ -96,6 +119,30 @@ def test_readings_the_data_cannot_tell_apart_share_one_interval():
         assert abs(ident.inertia / m - 1) <= 0.01, ident.notes
         covered += ident.inertia_ci[0] <= m <= ident.inertia_ci[1]
     assert covered >= 18
+
+
+def test_the_envelope_tells_the_readings_apart_by_their_b():
+    """The disk above: where 'held' fits the interval equations as well as 'interval' (pooled, m 0.9 % low), its b
+    is off by kp tau; the envelope's b at each reading's m picks 'interval': m within 0.1 % in all 20 draws, the
+    interval still the hull of every reading."""
+    m, b, fc, kp, tau = 9.558188566508368e-05, 1.655404767874212e-04, 1.7698474989682023e-02, 0.5455356577094395, \
+        1.765564360513797e-03
+    run = simulate(DiskParameters(m, b, fc, fc), ControlParameters(tau, kp), InitialState(0.6657512607506051, 0.0),
+                   4.0)
+    t, x, v, u = _samples((m, b, fc, kp, tau, run), "interval")
+    rng = np.random.default_rng(0)
+    ambiguous = 0
+    for _ in range(20):
+        xs, vs = x + 1e-5 * rng.standard_normal(x.size), v + 1e-2 * rng.standard_normal(v.size)
+        ident, e = identify(t, xs, vs, u), estimate_envelope(t, xs)
+        full = with_envelope(ident, e.r, e.r_ci, e.delta, e.delta_ci, kp, tau)
+        assert abs(full.inertia / m - 1) <= 1e-3, full.notes
+        assert full.inertia_ci == ident.inertia_ci
+        if len(ident.readings) > 1:
+            ambiguous += 1
+            assert abs(ident.inertia / m - 1) > 5e-3  # pooled: pulled towards 'held'
+            assert any(note.startswith("m from 'interval':") for note in full.notes), full.notes
+    assert ambiguous >= 5
 
 
 def test_consistent_readings_keep_those_within_the_f_quantile():

@@ -58,6 +58,7 @@ from sdfric_ros.core.interval_equations import CHUNK, CONVENTIONS, MIN_INTERVALS
 from sdfric_ros.core.noise import NoiseEstimator
 
 __all__ = ["Identification", "Identifier", "identify", "with_envelope", "MIN_INTERVALS", "CHUNK", "CONVENTIONS",
+           "READING_AGREEMENT", "READING_AGREEMENT_BEST",
            "consistent_readings"]
 
 #: sigma-hat / sigma of white noise (:class:`NoiseEstimator` takes a low quantile of 32-sample window scales;
@@ -79,6 +80,10 @@ class Identification:
     residual_std: float | None = None  # [N m]
     notes: tuple[str, ...] = field(default_factory=tuple)
     cov: np.ndarray | None = field(default=None, repr=False, compare=False)  # of (m, b, fC)
+    #: Every reading of the torque the data fit alike: (name, (m, b, fC), their standard errors, degrees of
+    #: freedom), the best fit first (:func:`with_envelope` drops those whose b the envelope's contradicts).
+    readings: tuple[tuple[str, tuple[float, ...], tuple[float, ...], int], ...] = field(default=(), repr=False,
+                                                                                          compare=False)
 
     @property
     def identified(self) -> bool:
@@ -231,21 +236,12 @@ class Identifier:
     def _combine(self, solved: dict[str, tuple]) -> Identification:
         """The estimate from the readings of the torque that fit the data (see :func:`consistent_readings`)."""
         names = consistent_readings({name: (n - 3, s2) for name, (n, _, _, s2) in solved.items()})
-        thetas = np.array([solved[name][1] for name in names])
-        variances = np.array([np.maximum(np.diag(solved[name][2]), 1e-300) for name in names])
-        halves = np.array([t_quantile(solved[name][0] - 3) for name in names])[:, None] * np.sqrt(variances)
-        low, high = np.min(thetas - halves, axis=0), np.max(thetas + halves, axis=0)
-        first = names[0]  # the best fit
-        n, theta, cov, s2 = solved[first]
-        if len(names) > 1:
-            # the data cannot tell these readings apart: their precision-weighted mean, within the hull of
-            # their intervals (the truth is within the right reading's)
-            weights = np.min(variances, axis=0) / variances  # 1 for the most precise (no overflow at var 0)
-            theta = np.sum(weights * thetas, axis=0) / np.sum(weights, axis=0)
-            notes = ["torque between samples: the data fit " + " or ".join(f"'{k}'" for k in names)
-                     + " alike; the intervals span all of them"]
-        else:
-            notes = [f"torque between samples: {CONVENTIONS[first]}"]
+        readings = tuple((name, tuple(float(value) for value in solved[name][1]),
+                          tuple(float(value) for value in np.sqrt(np.maximum(np.diag(solved[name][2]), 1e-300))),
+                          solved[name][0] - 3) for name in names)
+        theta, low, high, note = _pooled(readings)
+        n, _, cov, s2 = solved[names[0]]  # the best fit
+        notes = [note]
         m, b, fc = (float(value) for value in theta)
         if m <= 0.0:
             notes.append(f"identified inertia {m:.3g} kg m^2 is not positive: the data do not fit Eq. 1")
@@ -253,9 +249,28 @@ class Identifier:
             notes.append("a negative damping or friction was identified: check the torque's sign and units")
         ci = [(float(lo), float(hi)) for lo, hi in zip(low, high)]
         # the residual as a torque: a chunk's over its length, rms (sums[5]: the closed chunks' lengths squared)
-        lengths = self.equations[first].sums[5]
+        lengths = self.equations[names[0]].sums[5]
         residual_std = math.sqrt(s2 * n / lengths) if lengths > 0.0 else None
-        return Identification(m, b, fc, ci[0], ci[1], ci[2], n, residual_std, tuple(notes), np.asarray(cov))
+        return Identification(m, b, fc, ci[0], ci[1], ci[2], n, residual_std, tuple(notes), np.asarray(cov), readings)
+
+
+def _pooled(readings: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
+    """(m, b, fC), the low and high ends of their intervals, and a note, from readings the data fit alike.
+
+    The data cannot tell them apart: their precision-weighted mean, within the hull of their intervals (the
+    truth is within the right reading's).
+    """
+    thetas = np.array([theta for _, theta, _, _ in readings])
+    errors = np.array([error for _, _, error, _ in readings])
+    halves = np.array([t_quantile(dof) for _, _, _, dof in readings])[:, None] * errors
+    low, high = np.min(thetas - halves, axis=0), np.max(thetas + halves, axis=0)
+    if len(readings) == 1:
+        return thetas[0], low, high, f"torque between samples: {CONVENTIONS[readings[0][0]]}"
+    variances = errors * errors
+    weights = np.min(variances, axis=0) / variances  # 1 for the most precise (no overflow at var 0)
+    theta = np.sum(weights * thetas, axis=0) / np.sum(weights, axis=0)
+    names = " or ".join(f"'{name}'" for name, *_ in readings)
+    return theta, low, high, f"torque between samples: the data fit {names} alike; the intervals span all of them"
 
 
 def identify(t: np.ndarray, x: np.ndarray, v: np.ndarray | None, u: np.ndarray | None) -> Identification:
@@ -349,7 +364,7 @@ def with_envelope(ident: Identification, r: float | None, r_ci: tuple[float, flo
             return lo
         return float(brentq(excess, lo, hi, xtol=1e-300, rtol=1e-14, maxiter=200))  # ~10 ratios, not ~50
 
-    m = ident.inertia
+    m, agreeing = _agreeing_inertia(ident, solve, r, r_ci)
     b = solve(m, r)
     if b is None:
         return replace(ident, notes=(*ident.notes, "the envelope's r is outside what this m, kp, tau allow: b from "
@@ -365,7 +380,47 @@ def with_envelope(ident: Identification, r: float | None, r_ci: tuple[float, flo
     b_ci = (b - math.hypot(b - b_lo, spread_m), b + math.hypot(b_hi - b, spread_m))
     fc = kp * delta
     fc_ci = None if delta_ci is None else (kp * delta_ci[0], kp * delta_ci[1])
-    return replace(ident, viscous_damping=b, viscous_damping_ci=b_ci, coulomb_friction=fc,
-                   coulomb_friction_ci=fc_ci,
-                   notes=(*ident.notes, "b from the envelope's half-cycle ratio r given m, kp and tau; fC = kp c / "
-                                        "(1 + r) from the envelope"))
+    notes = [*ident.notes, "b from the envelope's half-cycle ratio r given m, kp and tau; fC = kp c / (1 + r) from "
+                           "the envelope"]
+    if agreeing:
+        notes.append("m from " + " or ".join(f"'{name}'" for name in agreeing) + ": its b agrees with the "
+                     "envelope's (the interval still spans every reading the data fit)")
+    return replace(ident, inertia=m, viscous_damping=b, viscous_damping_ci=b_ci, coulomb_friction=fc,
+                   coulomb_friction_ci=fc_ci, notes=tuple(notes))
+
+
+#: A reading of the torque agrees with the envelope when its own b lies within this many times the sum of its
+#: and the envelope's 95 % half-widths of the envelope's b (at its own m) ...
+READING_AGREEMENT = 1.0
+#: ... or within this many times the best reading's discrepancy.
+READING_AGREEMENT_BEST = 3.0
+
+
+def _agreeing_inertia(ident: Identification, b_of, r: float, r_ci: tuple[float, float]
+                      ) -> tuple[float, tuple[str, ...]]:
+    """m from the readings of the torque whose b agrees with the envelope's, and their names (none: ``ident``'s m).
+
+    Readings the interval equations fit alike differ mostly in b: one torque late is kp tau dx, absorbed by b,
+    and m moves with it (1-8 % on random disks).  The envelope's r gives b at each reading's m (``b_of``): the
+    right reading's b agrees, a wrong one's is off by about kp tau.  Measured on 3 draws of 100 random disks at
+    the loop's period with this package's effort convention (position noise 1e-5 rad, velocity noise 1e-2
+    rad/s): m within 1 % for 89-96 % of the disks with the pooled readings, 98-100 % with the agreeing ones.  The
+    interval stays the hull of all (the agreeing readings' own intervals held the truth for 93-97 %, the hull
+    for 97-98 %).
+    """
+    readings = ident.readings
+    if len(readings) < 2:
+        return float(ident.inertia), ()
+    discrepancy = []
+    for _, theta, error, dof in readings:
+        b_env = b_of(theta[0], r) if theta[0] > 0.0 else None
+        ends = [b_of(theta[0], bound) for bound in r_ci] if b_env is not None else [None]
+        if b_env is None or None in ends:
+            return float(ident.inertia), ()  # a reading the envelope cannot judge: the data's own pooling
+        half = t_quantile(dof) * error[1] + max(abs(end - b_env) for end in ends)
+        discrepancy.append(abs(theta[1] - b_env) / half if half > 0.0 else math.inf)
+    limit = max(READING_AGREEMENT, READING_AGREEMENT_BEST * min(discrepancy))
+    kept = tuple(reading for reading, d in zip(readings, discrepancy) if d <= limit)
+    if not kept or len(kept) == len(readings):
+        return float(ident.inertia), ()
+    return float(_pooled(kept)[0][0]), tuple(name for name, *_ in kept)

@@ -15,8 +15,12 @@ from scipy import stats
 
 __all__ = ["ChunkEquations", "CONVENTIONS", "CHUNK", "MIN_INTERVALS", "consistent_readings"]
 
-#: Usable chunk equations needed for an identification.
-MIN_INTERVALS = 20
+#: Usable chunk equations needed for an identification: three unknowns and three degrees of freedom (the t
+#: quantile, 3.18, widens the intervals of a short run).  Measured on 100 random disks x 3 seeds x 3 torque
+#: readings (position noise 1e-5 rad, velocity noise 1e-2 rad/s; and 1e-4, 1e-1): a floor of 20 left 17-36 of
+#: every 100 unidentified (at rest within 0.3 s); with 6, 96-100 are, m, b and fC inside their intervals for
+#: 93-100 % of them (with 20: 93-100 %).
+MIN_INTERVALS = 6
 #: Intervals between samples summed into one equation (the velocity noise enters at a chunk's ends only).
 CHUNK = 16
 
