@@ -103,15 +103,24 @@ def test_exact_data_are_identified_exactly_in_either_convention(convention):
     assert identified >= 4
 
 
+#: A disk (m, b, fC, kp, tau, x0) where 'held' fits 'interval' data about as well as 'interval' itself.
+AMBIGUOUS = (9.558188566508368e-05, 1.655404767874212e-04, 1.7698474989682023e-02, 0.5455356577094395,
+             1.765564360513797e-03, 0.6657512607506051)
+
+
+def _ambiguous_samples() -> tuple[np.ndarray, ...]:
+    """t, x, v, effort of :data:`AMBIGUOUS` at the loop's period, the effort over the interval ending at a stamp."""
+    m, b, fc, kp, tau, x0 = AMBIGUOUS
+    run = simulate(DiskParameters(m, b, fc, fc), ControlParameters(tau, kp), InitialState(x0, 0.0), 4.0)
+    return _samples((m, b, fc, kp, tau, run), "interval")
+
+
 def test_readings_the_data_cannot_tell_apart_share_one_interval():
     """The loop's own period, effort over the interval ending at the stamp, velocity noise 1e-2 rad/s: 'held'
     (one torque too late, 1.8 % off in m on this disk) fits about as well -- its error is mostly kp tau dx, taken
     up by b -- so m's interval spans both readings, and the truth with it."""
-    m, b, fc, kp, tau = 9.558188566508368e-05, 1.655404767874212e-04, 1.7698474989682023e-02, 0.5455356577094395, \
-        1.765564360513797e-03
-    run = simulate(DiskParameters(m, b, fc, fc), ControlParameters(tau, kp), InitialState(0.6657512607506051, 0.0),
-                   4.0)
-    t, x, v, u = _samples((m, b, fc, kp, tau, run), "interval")
+    m, kp, tau = AMBIGUOUS[0], AMBIGUOUS[3], AMBIGUOUS[4]
+    t, x, v, u = _ambiguous_samples()
     rng = np.random.default_rng(0)
     covered = 0
     for _ in range(20):
@@ -125,11 +134,8 @@ def test_the_envelope_tells_the_readings_apart_by_their_b():
     """The disk above: where 'held' fits the interval equations as well as 'interval' (pooled, m 0.9 % low), its b
     is off by kp tau; the envelope's b at each reading's m picks 'interval': m within 0.1 % in all 20 draws, the
     interval still the hull of every reading."""
-    m, b, fc, kp, tau = 9.558188566508368e-05, 1.655404767874212e-04, 1.7698474989682023e-02, 0.5455356577094395, \
-        1.765564360513797e-03
-    run = simulate(DiskParameters(m, b, fc, fc), ControlParameters(tau, kp), InitialState(0.6657512607506051, 0.0),
-                   4.0)
-    t, x, v, u = _samples((m, b, fc, kp, tau, run), "interval")
+    m, kp, tau = AMBIGUOUS[0], AMBIGUOUS[3], AMBIGUOUS[4]
+    t, x, v, u = _ambiguous_samples()
     rng = np.random.default_rng(0)
     ambiguous = 0
     for _ in range(20):
