@@ -383,8 +383,9 @@ def with_envelope(ident: Identification, r: float | None, r_ci: tuple[float, flo
     notes = [*ident.notes, "b from the envelope's half-cycle ratio r given m, kp and tau; fC = kp c / (1 + r) from "
                            "the envelope"]
     if agreeing:
-        notes.append("m from " + " or ".join(f"'{name}'" for name in agreeing) + ": its b agrees with the "
-                     "envelope's (the interval still spans every reading the data fit)")
+        notes.append("m from " + " or ".join(f"'{name}'" for name in agreeing)
+                     + (": its b agrees" if len(agreeing) == 1 else ": their b agree")
+                     + " with the envelope's (the interval still spans every reading the data fit)")
     return replace(ident, inertia=m, viscous_damping=b, viscous_damping_ci=b_ci, coulomb_friction=fc,
                    coulomb_friction_ci=fc_ci, notes=tuple(notes))
 
