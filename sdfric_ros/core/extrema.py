@@ -16,7 +16,7 @@ from typing import Sequence
 
 import numpy as np
 
-from sdfric_ros.core.halfcycles import _kinked_vertex, _least_squares3, _plausible_vertex, _vertex
+from sdfric_ros.core.halfcycles import _golden_minimum, _kinked_vertex, _least_squares3, _plausible_vertex, _vertex
 
 __all__ = ["REFINE_WIDTH", "REFINE_FRACTION", "LATTICE_COUNTS", "LATTICE_FRACTION", "MIN_RELATIVE_ERROR",
            "LATTICE_LEVEL_ERROR", "LATTICE_FEW_COUNTS",
@@ -421,12 +421,4 @@ def _stop_search(t: np.ndarray, x: np.ndarray, candidates: np.ndarray) -> float:
         sse[ok] = float(x @ x) - np.einsum("ki,ki->k", coef, rhs[ok])  # the normal equations' identity
     best = int(np.argmin(sse))
     lo, hi = float(candidates[max(best - 1, 0)]), float(candidates[min(best + 1, candidates.size - 1)])
-    golden = (math.sqrt(5.0) - 1.0) / 2.0
-    a, b = lo, hi
-    for _ in range(30):
-        m1, m2 = b - golden * (b - a), a + golden * (b - a)
-        if _stop_fit(t, x, m1)[2] < _stop_fit(t, x, m2)[2]:
-            b = m2
-        else:
-            a = m1
-    return 0.5 * (a + b)
+    return _golden_minimum(lambda t_s: _stop_fit(t, x, t_s)[2], lo, hi, 30)

@@ -235,6 +235,24 @@ def _value_error(G: list[list[float]], g: list[float]) -> float:
     return math.sqrt(var) if 0.0 <= var < 1.0 else 1.0
 
 
+def _golden_minimum(f, a: float, b: float, iterations: int) -> float:
+    """The middle of the bracket a golden-section search for the minimum of ``f`` on [a, b] leaves after
+    ``iterations`` steps (one evaluation each)."""
+    golden = (math.sqrt(5.0) - 1.0) / 2.0
+    c, d = b - golden * (b - a), a + golden * (b - a)
+    fc, fd = f(c), f(d)
+    for _ in range(iterations):
+        if fc < fd:
+            b, d, fd = d, c, fc
+            c = b - golden * (b - a)
+            fc = f(c)
+        else:
+            a, c, fc = c, d, fd
+            d = a + golden * (b - a)
+            fd = f(d)
+    return 0.5 * (a + b)
+
+
 def _kinked_vertex(ts: np.ndarray, xs: np.ndarray, kind: int, guess: float
                    ) -> tuple[float, float, float] | None:
     """``(t, x, relative error)`` of the extreme of two parabolas meeting with zero slope at t: a reversal
@@ -266,20 +284,7 @@ def _kinked_vertex(ts: np.ndarray, xs: np.ndarray, kind: int, guess: float
     lo, hi = float(inner[1]), float(inner[-2])
     if not lo < guess / scale < hi:
         return None
-    golden = (math.sqrt(5.0) - 1.0) / 2.0
-    a, b = lo, hi
-    c, d = b - golden * (b - a), a + golden * (b - a)
-    fc, fd = fit(c)[0], fit(d)[0]
-    for _ in range(40):
-        if fc < fd:
-            b, d, fd = d, c, fc
-            c = b - golden * (b - a)
-            fc = fit(c)[0]
-        else:
-            a, c, fc = c, d, fd
-            d = a + golden * (b - a)
-            fd = fit(d)[0]
-    tc = 0.5 * (a + b)
+    tc = _golden_minimum(lambda trial: fit(trial)[0], lo, hi, 40)
     sse, coef, G = fit(tc)
     if not math.isfinite(sse) or kind * coef[1] >= 0.0 or kind * coef[2] >= 0.0:  # not that kind on both sides
         return None
@@ -333,8 +338,8 @@ def _off_setpoint(amplitudes: list[float], extrema: list[tuple[float, float]], f
     lasts lies inside the stick band, nearer than any reversal: every reversal but the last crosses it
     (A_k > 0), at rest the rest lies no farther from it than the last reversal (within ``h``), and a last
     reversal short of it is a creep of the noise just before the rest (``creep_near``: it lay near the rest, or
-    there was none).  A setpoint outside the motion
-    breaks these where too few reversals give the data's centre (:func:`_measured_about`).
+    there was none).  A setpoint outside the motion breaks these where too few reversals give the data's centre
+    (:func:`_measured_about`).
     """
     crossed = all(a > 0.0 for a in amplitudes[1:-1])  # A_0 >= 0 by its sign
     nearer = not final or len(amplitudes) < 2 or abs(amplitudes[-1]) <= amplitudes[-2] + h
