@@ -12,7 +12,7 @@ import pytest
 from sdfric_ros.bags.analysis import analyze_bag
 from sdfric_ros.bags.joint_reader import joint_series
 from sdfric_ros.bags.reader import read_bag
-from sdfric_ros.core.envelope import estimate_envelope
+from sdfric_ros.core.envelope import EnvelopeEstimator, estimate_envelope
 from sdfric_ros.core.halfcycle_fit import fit_map
 from sdfric_ros.core.parameters import ControlParameters, DiskParameters, InitialState
 from sdfric_ros.core.point_analysis import predicted_envelope
@@ -56,9 +56,6 @@ def test_gaussian_noise_gives_the_class_n_r_and_fc(tmp_path, point, sigma):
                                                     (10, 0.0, 0.05)])
 @pytest.mark.parametrize("point", POINTS)
 def test_encoder_counts_give_the_class_and_fc(tmp_path, point, bits, flicker, fc_tol):
-    if (point, bits) == ("D", 10):
-        pytest.skip("known: D (linear) at 2^10 counts/rev is linear in about half the seeds, else undecided "
-                    "(test below; BENCHMARKS.md)")
     a = _analyze(tmp_path, drive(point, counts=2**bits, flicker=flicker, seed=5), "bag")
     e = a.estimate
     assert e.envelope == EXPECTED[point], (e.envelope, e.q_ci, e.quantum)
@@ -77,10 +74,38 @@ def test_a_fine_flickering_encoder_is_recognised_at_its_first_one_count_step(tmp
         assert len(e.amplitudes) == n_exact, seed
 
 
-def test_linear_d_at_2_10_counts_is_never_a_wrong_class(tmp_path):
-    for seed in range(5):
-        e = _analyze(tmp_path, drive("D", counts=2**10, seed=seed), f"bag{seed}").estimate
-        assert e.envelope in ("linear", "undecided")
+def test_linear_d_at_2_10_counts_is_linear(tmp_path):
+    """D at 2^10 counts/rev (about 6 counts of amplitude lost per half-cycle): the reversals refitted from the
+    whole run (core/oscillation_fit.py) name it linear in 20 of 20 seeds; each reversal's own samples named it
+    in 7 of 20, the rest undecided.  Never another class."""
+    classes = [_analyze(tmp_path, drive("D", counts=2**10, seed=seed), f"bag{seed}").estimate.envelope
+               for seed in range(10)]
+    assert set(classes) <= {"linear", "undecided"}, classes
+    assert classes.count("linear") >= 9, classes
+
+
+def test_a_rest_longer_than_the_ring_keeps_the_refitted_reversals():
+    """The reversals are refitted from the run's samples; a run at rest keeps them, so 10 s more of rest (the
+    motion long gone from the 4096-sample ring) change nothing."""
+    for seed in range(3):
+        short, long = (drive("D", counts=2**10, seed=seed, duration=duration) for duration in (3.0, 13.0))
+        a, b = estimate_envelope(short.t, short.x), estimate_envelope(long.t, long.x)
+        assert (b.amplitudes, b.r, b.c, b.envelope) == (a.amplitudes, a.r, a.c, a.envelope)
+
+
+@pytest.mark.parametrize("point", ["D", "B"])
+def test_on_a_lattice_the_online_estimate_read_along_the_way_is_the_batch_one(point):
+    """The monitor reads the estimate at every status: the whole-run refit it caches, moving or at rest, is at
+    every point the batch estimate of the samples so far."""
+    d = drive(point, counts=2**10, seed=4)
+    est = EnvelopeEstimator()
+    checkpoints = set(range(150, d.t.size, 250)) | {d.t.size - 1}
+    for k, (ti, xi) in enumerate(zip(d.t.tolist(), d.x.tolist())):
+        est.update(ti, xi)
+        if k in checkpoints or k % 37 == 0:
+            online = est.estimate()
+            if k in checkpoints:
+                assert online == estimate_envelope(d.t[:k + 1], d.x[:k + 1]), k
 
 
 @pytest.mark.parametrize("point", POINTS)

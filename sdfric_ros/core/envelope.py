@@ -25,7 +25,9 @@ Real sensor data (docs/design.md, "Envelope estimation on measured data"):
 * **Extrema** are refined by a least-squares parabola through the samples within
   ``2 h`` of the extreme (three at least); on a plateau of equal samples (an
   encoder count) the extreme is the plateau's middle.  Data that begin mid-swing
-  (:func:`~sdfric_ros.core.extrema.starts_in_motion`) start at the next reversal.
+  (:func:`~sdfric_ros.core.extrema.starts_in_motion`) start at the next reversal.  On an encoder
+  lattice every reversal is then refitted from the whole run, with one damped oscillation shared by the
+  half-cycles (:func:`~sdfric_ros.core.oscillation_fit.refine_amplitudes`), where that model fits the data.
 * **Runs.** A new run starts when the disk moves again after a rest (a reset, a
   new setpoint) or the velocity jumps impossibly (a reset in motion); each run
   has its own estimate (:meth:`EnvelopeEstimator.runs`), ``t_rest`` relative to
@@ -68,9 +70,11 @@ from sdfric_ros.core.contracts import Envelope
 from sdfric_ros.core.extrema import (FLOOR, MIN_RELATIVE_ERROR, RestWindow, refine_extreme, refine_stop,
                                     rest_span, rest_window, starts_in_motion)
 from sdfric_ros.core.halfcycle_fit import GROWTH_FACTOR, LINEAR_BAND, fit_map, point_class
-from sdfric_ros.core.halfcycles import (EnvelopeEstimate, _amplitudes, _buffer_window, _Extreme, _from_fit,
-                                       _measured_about, _off_setpoint, _rest_error, _Run)
+from sdfric_ros.core.halfcycles import (EnvelopeEstimate, _amplitudes, _band_entry, _buffer_window, _Extreme,
+                                       _from_fit, _measured_about, _off_setpoint, _rest_error, _Run, _run_samples,
+                                       _stop)
 from sdfric_ros.core.noise import LatticeEstimator, NoiseEstimator
+from sdfric_ros.core.oscillation_fit import refine_amplitudes
 
 __all__ = ["LINEAR_BAND", "GROWTH_FACTOR", "K_SIGMA", "K_QUANTUM", "EnvelopeEstimate", "classify",
            "EnvelopeEstimator", "estimate_envelope"]
@@ -344,22 +348,7 @@ class EnvelopeEstimator:
         if rest is None:
             return
         centre, band = rest.centre, rest.band
-        # back from here while the samples sit in the band: the motion before the rest leaves it for good,
-        # a lone noise sample beyond it (4 scales: ~1 in 700 samples with a scale from 50) is passed over
-        t_rest = t
-        outside = False
-        for s in reversed(self._buffer):
-            if s[0] > t:
-                continue
-            if s[2] < run.first_index:
-                break
-            if abs(s[1] - centre) > band:
-                if outside:
-                    break
-                outside = True
-                continue
-            outside = False
-            t_rest = s[0]
+        t_rest = _band_entry(self._buffer, t, run.first_index, centre, band)
         run.at_rest = True
         run.centre, run.rest_scale, run.band, run.t_rest = centre, rest.scale, band, t_rest
         run.exit = max(self._h, 10.0 * rest.scale, 3.0 * quantum, band)
@@ -369,6 +358,7 @@ class EnvelopeEstimator:
             times, xs = _buffer_window(self._buffer, before[-1][0], t, run.first_index)
             run.t_stop = refine_stop(times, xs, t_rest, centre, max(rest.scale, quantum / math.sqrt(12.0)),
                                      abs(before[-1][1] - centre))
+        run.samples = _run_samples(self._buffer, run, _stop(run))
 
     def _last_extremum(self, run: _Run, rest: RestWindow, quantum: float, n_window: int) -> None:
         """At the start of a rest: which reversal ends the run, and how uncertain the last amplitude is.
@@ -462,12 +452,19 @@ class EnvelopeEstimator:
                 relative[-1] = run.final_error
         if run.at_rest and spread > 0.0 and amplitude_std > 0.0:
             relative[-1] = math.hypot(relative[-1], spread / amplitude_std)
-        key = (a.tobytes(), relative.tobytes(), amplitude_std)  # the same amplitudes as the last estimate's:
+        # on a lattice the reversals are refitted from the run's samples (kept at rest: a long rest empties the ring)
+        samples = run.samples if run.at_rest else _run_samples(self._buffer, run, extrema[-1][0])
+        key = (a.tobytes(), relative.tobytes(), amplitude_std, quantum, sigma, samples is None)
         if self._last_fit is not None and self._last_fit[0] == key:  # the same fit (diagnostics ask often)
             fit = self._last_fit[1]
         else:
             fit = fit_map(a, amplitude_std=amplitude_std, relative_std=relative)
+            refined = None if samples is None else refine_amplitudes(
+                *samples, extrema[:a.size], kinds[:a.size], fit, relative, setpoint=setpoint, stop=_stop(run),
+                quantum=quantum, noise=sigma or 0.0, amplitude_std=amplitude_std)
+            fit = fit if refined is None else refined[2]
             self._last_fit = (key, fit)
+        common["amplitudes"] = tuple(fit.amplitudes.tolist())
         # noise-free data (noise=0: an exact simulation) leave no doubt: the point estimate's class is the class
         estimate = _from_fit(fit, common, exact=self.fixed_noise == 0.0)
         return replace(estimate, envelope=Envelope.UNDECIDED) if off else estimate

@@ -146,6 +146,7 @@ class _Run:
     end: str = "data"
     first_extreme: int | None = None  # the stream index of the first confirmed extremum's sample
     start_checked: bool = False  # whether the run started in motion was judged (at the second extremum)
+    samples: tuple[np.ndarray, np.ndarray] | None = None  # at rest: its (t, x) from the first reversal to the stop
     # sliding rest window: monotonic deques of (t, x)
     win_max: deque = field(default_factory=deque)
     win_min: deque = field(default_factory=deque)
@@ -206,6 +207,45 @@ def _buffer_window(buffer, start: float, end: float, first_index: int) -> tuple[
         ts.append(s[0])
         xs.append(s[1])
     return np.asarray(ts[::-1]), np.asarray(xs[::-1])
+
+
+def _stop(run: _Run) -> float | None:
+    """Where a run at rest stopped (the fitted stop, not before the band's entry); None while it moves."""
+    if not run.at_rest:
+        return None
+    return run.t_rest if run.t_stop is None else max(run.t_stop, run.t_rest)
+
+
+def _run_samples(buffer, run: _Run, end: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """The buffered samples of ``run`` from its first reversal to ``end``; None where the ring no longer holds
+    that reversal (a run longer than the ring)."""
+    if not run.extrema or not buffer:
+        return None
+    start = run.extrema[0][0]
+    if buffer[0][0] > start and buffer[0][2] > run.first_index:
+        return None
+    t, x = _buffer_window(buffer, start, end, run.first_index)
+    return (t, x) if t.size else None
+
+
+def _band_entry(buffer, t: float, first_index: int, centre: float, band: float) -> float:
+    """Back from ``t`` while the buffered samples sit in the rest band: where the approach entered it for good.
+    A lone noise sample beyond it (4 scales: ~1 in 700 samples with a scale from 50) is passed over."""
+    t_rest = t
+    outside = False
+    for s in reversed(buffer):
+        if s[0] > t:
+            continue
+        if s[2] < first_index:
+            break
+        if abs(s[1] - centre) > band:
+            if outside:
+                break
+            outside = True
+            continue
+        outside = False
+        t_rest = s[0]
+    return t_rest
 
 
 def _plausible_vertex(x_peak: float, x_sample: float, h: float, curvature: float, ts: np.ndarray) -> bool:
