@@ -51,7 +51,10 @@ __all__ = ["MISFIT", "ROUNDS", "ExtremaFit", "fit_extrema", "refine_amplitudes"]
 
 #: The rms departure of the model from the data (beyond the lattice's q/sqrt(12) and the noise), in counts,
 #: above which the joint fit is not used (a sampled loop whose period is a good part of the oscillation's).
-MISFIT = 0.15
+#: Chosen by measurement (0, 0.1, 0.15, 0.25, 0.5, none; 150 random disks x 4 encoders, 40 paper-point cells):
+#: 0.5 and none gave the most right classes and the smallest errors of r (a flicker the noise estimate misses
+#: is then no misfit: 2^12 with 0.3 counts, 140 of 150 right against 136 at 0.1-0.25); 0.5 keeps a bound.
+MISFIT = 0.5
 #: Rounds of (joint fit with decay and offset from the map, map fit of its amplitudes).
 ROUNDS = 3
 #: A refined reversal this many counts from its first estimate (plus three noise sigmas) is a failed fit.
