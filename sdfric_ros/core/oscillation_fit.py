@@ -47,7 +47,7 @@ import numpy as np
 
 from sdfric_ros.core.halfcycle_fit import MapFit, fit_map
 
-__all__ = ["MISFIT", "ROUNDS", "ExtremaFit", "fit_extrema", "refine_amplitudes"]
+__all__ = ["MISFIT", "ROUNDS", "MAX_SHIFT", "ExtremaFit", "fit_extrema", "refine_amplitudes"]
 
 #: The rms departure of the model from the data (beyond the lattice's q/sqrt(12) and the noise), in counts,
 #: above which the joint fit is not used (a sampled loop whose period is a good part of the oscillation's).
