@@ -71,8 +71,8 @@ from sdfric_ros.core.extrema import (FLOOR, MIN_RELATIVE_ERROR, RestWindow, refi
                                     rest_span, rest_window, starts_in_motion)
 from sdfric_ros.core.halfcycle_fit import GROWTH_FACTOR, LINEAR_BAND, fit_map, point_class
 from sdfric_ros.core.halfcycles import (EnvelopeEstimate, _amplitudes, _band_entry, _buffer_window, _Extreme,
-                                       _from_fit, _measured_about, _off_setpoint, _rest_error, _Run, _run_samples,
-                                       _stop)
+                                       _from_fit, _holds_run, _measured_about, _off_setpoint, _rest_error, _Run,
+                                       _run_samples, _stop)
 from sdfric_ros.core.noise import LatticeEstimator, NoiseEstimator
 from sdfric_ros.core.oscillation_fit import refine_amplitudes
 
@@ -453,12 +453,13 @@ class EnvelopeEstimator:
         if run.at_rest and spread > 0.0 and amplitude_std > 0.0:
             relative[-1] = math.hypot(relative[-1], spread / amplitude_std)
         # on a lattice the reversals are refitted from the run's samples (kept at rest: a long rest empties the ring)
-        samples = run.samples if run.at_rest else _run_samples(self._buffer, run, extrema[-1][0])
-        key = (a.tobytes(), relative.tobytes(), amplitude_std, quantum, sigma, samples is None)
+        held = run.samples is not None if run.at_rest else _holds_run(self._buffer, run)
+        key = (a.tobytes(), relative.tobytes(), amplitude_std, quantum, sigma, held)
         if self._last_fit is not None and self._last_fit[0] == key:  # the same fit (diagnostics ask often)
             fit = self._last_fit[1]
         else:
             fit = fit_map(a, amplitude_std=amplitude_std, relative_std=relative)
+            samples = run.samples if run.at_rest else _run_samples(self._buffer, run, extrema[-1][0])
             refined = None if samples is None else refine_amplitudes(
                 *samples, extrema[:a.size], kinds[:a.size], fit, relative, setpoint=setpoint, stop=_stop(run),
                 quantum=quantum, noise=sigma or 0.0, amplitude_std=amplitude_std)

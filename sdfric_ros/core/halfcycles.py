@@ -216,15 +216,17 @@ def _stop(run: _Run) -> float | None:
     return run.t_rest if run.t_stop is None else max(run.t_stop, run.t_rest)
 
 
+def _holds_run(buffer, run: _Run) -> bool:
+    """Whether the ring still holds ``run`` from its first reversal on (not for a run longer than the ring)."""
+    return bool(run.extrema and buffer) and (buffer[0][0] <= run.extrema[0][0] or buffer[0][2] <= run.first_index)
+
+
 def _run_samples(buffer, run: _Run, end: float) -> tuple[np.ndarray, np.ndarray] | None:
     """The buffered samples of ``run`` from its first reversal to ``end``; None where the ring no longer holds
-    that reversal (a run longer than the ring)."""
-    if not run.extrema or not buffer:
+    that reversal (:func:`_holds_run`)."""
+    if not _holds_run(buffer, run):
         return None
-    start = run.extrema[0][0]
-    if buffer[0][0] > start and buffer[0][2] > run.first_index:
-        return None
-    t, x = _buffer_window(buffer, start, end, run.first_index)
+    t, x = _buffer_window(buffer, run.extrema[0][0], end, run.first_index)
     return (t, x) if t.size else None
 
 
