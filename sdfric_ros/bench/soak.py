@@ -60,11 +60,10 @@ def _rate(rows: list, lo: int, hi: int) -> float:
     return (b[1] - a[1]) / (b[0] - a[0]) if b[0] > a[0] else float("nan")
 
 
-def _cpu_per_sample(rows: list, lo: int, hi: int) -> float:
-    """CPU time of the plant, controller and monitor together per sample [us] between those rows (on this shared
-    host it moves with the host's speed too: measured, it rose and fell back with the rate)."""
+def _cpu_per_sample(rows: list, lo: int, hi: int, names: Sequence[str] = ("plant", "controller", "monitor")) -> float:
+    """CPU time of ``names`` together per sample [us] between those rows (on this shared host it moves with the
+    host's speed too: measured, it rose and fell back with the rate)."""
     a, b = _rows_at(rows, lo, hi)
-    names = ("plant", "controller", "monitor")
     if b[1] <= a[1] or any(a[3].get(n) is None or b[3].get(n) is None for n in names):
         return float("nan")
     return 1e6 * sum(b[3][n] - a[3][n] for n in names) / (b[1] - a[1])
@@ -118,4 +117,8 @@ def bench_soak(repeat: int, samples: int = SAMPLES, warm_up: int = WARM_UP) -> s
               + " (the same cores busy: the loop stayed CPU-bound, it did not start waiting; a loop that slowed down "
               "by itself would cost more per sample to the end, where a host that slows down and recovers takes its "
               "CPU per sample down and up with it)."]
+    for name in ("plant", "controller", "monitor"):  # a drift of one node's own cost would show in its row alone
+        own = [_cpu_per_sample(rows, lo, hi, (name,)) for lo, hi in bounds]
+        lines += ["", f"CPU time of the {name} per sample, each tenth [us] (first to last "
+                  f"{100 * (own[-1] / own[0] - 1):+.1f} %): " + ", ".join(f"{c:.0f}" for c in own) + "."]
     return "\n".join(lines)
