@@ -5,6 +5,7 @@ identification of m, b, fC and the monitor's agreement with analyze, as measured
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -93,11 +94,12 @@ def test_a_rest_longer_than_the_ring_keeps_the_refitted_reversals():
         assert (b.amplitudes, b.r, b.c, b.envelope) == (a.amplitudes, a.r, a.c, a.envelope)
 
 
-@pytest.mark.parametrize("point", ["D", "B"])
-def test_on_a_lattice_the_online_estimate_read_along_the_way_is_the_batch_one(point):
-    """The monitor reads the estimate at every status: the whole-run refit it caches, moving or at rest, is at
-    every point the batch estimate of the samples so far."""
-    d = drive(point, counts=2**10, seed=4)
+@pytest.mark.parametrize("point, sensor", [("D", dict(counts=2**10)), ("B", dict(counts=2**10)),
+                                           ("D", dict(sigma=1e-4)), ("A", dict(sigma=1e-3))])
+def test_the_online_estimate_read_along_the_way_is_the_batch_one(point, sensor):
+    """The monitor reads the estimate at every status: the whole-run refit it caches (on a lattice, under noise),
+    moving or at rest, is at every point the batch estimate of the samples so far."""
+    d = drive(point, seed=4, **sensor)
     est = EnvelopeEstimator()
     checkpoints = set(range(150, d.t.size, 250)) | {d.t.size - 1}
     for k, (ti, xi) in enumerate(zip(d.t.tolist(), d.x.tolist())):
@@ -325,3 +327,39 @@ def test_analyze_chart_draws_the_identified_disk(tmp_path, capsys):
     assert main(["analyze", str(bag), "--identify", "--chart", str(png)]) == 0
     out = capsys.readouterr().out
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and "identified disk" in out and "margins" in out
+
+
+def _errors_and_cover(point, sigma, seeds):
+    """r errors against the exact run's, and how often the 95 % intervals of r and fC held the true values."""
+    truth, _, _ = _truth(point)
+    errors, hits = [], 0
+    for seed in seeds:
+        d = drive(point, sigma=sigma, seed=seed)
+        e = estimate_envelope(d.t, d.x)
+        errors.append(e.r - truth.r)
+        fc_ci = e.friction_ci(d.kp)
+        hits += (e.r_ci[0] <= truth.r <= e.r_ci[1]) + (fc_ci[0] <= FC <= fc_ci[1])
+    return np.asarray(errors), hits / (2 * len(seeds))
+
+
+def test_under_heavy_noise_the_reversals_refitted_from_the_whole_run_give_r_and_its_interval():
+    """sigma = 1e-3 rad: each reversal's own parabola (a vertex from ~10 noisy samples) left r off by 6e-4 rms at
+    A and 2.7e-3 at E, its intervals covering in 80 % of 20 seeds; refitted from the whole run
+    (core/oscillation_fit.py), 1.6e-4 and 1.3e-3, covering in 93-100 % of 60."""
+    cover = []
+    for point, rms_r in (("A", 3e-4), ("E", 1.8e-3)):
+        errors, hits = _errors_and_cover(point, 1e-3, range(300, 324))
+        assert math.sqrt(float(np.mean(errors ** 2))) <= rms_r, (point, errors)
+        cover.append(hits)
+    assert np.mean(cover) >= 0.88, cover
+
+
+def test_the_whole_run_refit_is_refused_where_the_continuous_model_misses_the_sampled_loop(monkeypatch):
+    """B at sigma = 1e-5 rad: the continuous model departs from the sampled loop by more than the noise (residuals
+    ~2 sigma-hat); used anyway, its amplitudes are precise and wrong -- the fC interval then misses the true fC
+    (it did in 27 of 40 seeds) -- so NOISE_MISFIT refuses it and the parabolas' amplitudes stand."""
+    from sdfric_ros.core import oscillation_fit
+    _, kept = _errors_and_cover("B", 1e-5, range(400, 410))
+    monkeypatch.setattr(oscillation_fit, "NOISE_MISFIT", math.inf)
+    _, forced = _errors_and_cover("B", 1e-5, range(400, 410))
+    assert kept >= 0.85 > forced, (kept, forced)

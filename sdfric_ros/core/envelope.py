@@ -26,8 +26,9 @@ Real sensor data (docs/design.md, "Envelope estimation on measured data"):
   ``2 h`` of the extreme (three at least); on a plateau of equal samples (an
   encoder count) the extreme is the plateau's middle.  Data that begin mid-swing
   (:func:`~sdfric_ros.core.extrema.starts_in_motion`) start at the next reversal.  On an encoder
-  lattice every reversal is then refitted from the whole run, with one damped oscillation shared by the
-  half-cycles (:func:`~sdfric_ros.core.oscillation_fit.refine_amplitudes`), where that model fits the data.
+  lattice or under noise every reversal is then refitted from the whole run, with one damped oscillation
+  shared by the half-cycles (:func:`~sdfric_ros.core.oscillation_fit.refine_amplitudes`), where that model
+  fits the data.
 * **Runs.** A new run starts when the disk moves again after a rest (a reset, a
   new setpoint) or the velocity jumps impossibly (a reset in motion); each run
   has its own estimate (:meth:`EnvelopeEstimator.runs`), ``t_rest`` relative to
@@ -452,7 +453,8 @@ class EnvelopeEstimator:
                 relative[-1] = run.final_error
         if run.at_rest and spread > 0.0 and amplitude_std > 0.0:
             relative[-1] = math.hypot(relative[-1], spread / amplitude_std)
-        # on a lattice the reversals are refitted from the run's samples (kept at rest: a long rest empties the ring)
+        # on a lattice or under noise the reversals are refitted from the run's samples (kept at rest: a long rest
+        # empties the ring)
         held = run.samples is not None if run.at_rest else _holds_run(self._buffer, run)
         key = (a.tobytes(), relative.tobytes(), amplitude_std, quantum, sigma, held)
         if self._last_fit is not None and self._last_fit[0] == key:  # the same fit (diagnostics ask often)

@@ -1,8 +1,11 @@
 """The extrema of a whole run fitted at once, with one damped oscillation shared by every half-cycle.
 
 On an encoder lattice a reversal's own samples leave its angle uncertain by a good part of a count: near
-the peak the disk moves less than a count per sample, so several samples read the same count.  The other
-samples of the half-cycles on either side hold the rest of the information, once their shape is known: a
+the peak the disk moves less than a count per sample, so several samples read the same count.  Under white
+noise a parabola through the few samples near the peak (:func:`~sdfric_ros.core.extrema.refine_extreme`)
+has the same weakness: its vertex is a ratio of noisy coefficients, and the small late half-cycles give it
+few samples.  The other samples of the half-cycles on either side hold the rest of the information, once
+their shape is known: a
 disk with viscous damping and Coulomb friction under (nearly continuous) position feedback leaves every
 reversal ``k`` at rest at ``(t_k, X_k)`` and moves as
 
@@ -47,7 +50,7 @@ import numpy as np
 
 from sdfric_ros.core.halfcycle_fit import MapFit, fit_map
 
-__all__ = ["MISFIT", "ROUNDS", "MAX_SHIFT", "ExtremaFit", "fit_extrema", "refine_amplitudes"]
+__all__ = ["MISFIT", "NOISE_MISFIT", "ROUNDS", "MAX_SHIFT", "ExtremaFit", "fit_extrema", "refine_amplitudes"]
 
 #: The rms departure of the model from the data (beyond the lattice's q/sqrt(12) and the noise), in counts,
 #: above which the joint fit is not used (a sampled loop whose period is a good part of the oscillation's).
@@ -55,6 +58,13 @@ __all__ = ["MISFIT", "ROUNDS", "MAX_SHIFT", "ExtremaFit", "fit_extrema", "refine
 #: 0.5 and none gave the most right classes and the smallest errors of r (a flicker the noise estimate misses
 #: is then no misfit: 2^12 with 0.3 counts, 140 of 150 right against 136 at 0.1-0.25); 0.5 keeps a bound.
 MISFIT = 0.5
+#: Off a lattice: the rms departure of the model from the data beyond the noise sigma-hat, in sigma-hats, above
+#: which the joint fit is not used (sigma-hat, a low quantile of window scales, runs 0.75-0.95 of sigma, so a
+#: model that fits leaves residuals of 1.05-1.33 sigma-hat; the continuous model's departure from a sampled loop
+#: left 1.5-24 where it dominated the noise, at sigma <= 1e-5 rad at A, C, E, B).  Chosen by measurement (0.5,
+#: 1, 2, none; 25 paper-point cells x 20 seeds, 100 random disks x 3 noise levels): none covered fC in 89 % of
+#: the paper-point fits (B at sigma 1e-5: 32 %), 0.5 in 94 %, 1 and 2 in 95 %; 1 keeps the margin.
+NOISE_MISFIT = 1.0
 #: Rounds of (joint fit with decay and offset from the map, map fit of its amplitudes).
 ROUNDS = 3
 #: A refined reversal this many counts from its first estimate (plus three noise sigmas) is a failed fit.
@@ -235,7 +245,7 @@ def _levenberg_marquardt(model: _Model, omega: float, centre: float, values: np.
 def refine_amplitudes(t: np.ndarray, x: np.ndarray, extrema: Sequence[tuple[float, float]], kinds: Sequence[int],
                       fit: MapFit, relative_std: np.ndarray, *, setpoint: float, stop: float | None, quantum: float,
                       noise: float, amplitude_std: float) -> tuple[np.ndarray, np.ndarray, MapFit] | None:
-    """The half-cycle amplitudes of a run on an encoder lattice, from :func:`fit_extrema`.
+    """The half-cycle amplitudes of a run on an encoder lattice or under white noise, from :func:`fit_extrema`.
 
     :data:`ROUNDS` rounds: the joint fit with sigma and Delta from the map fit (first ``fit``, then the fit of
     the previous round's amplitudes), and the map fit of its amplitudes, weighted by their standard errors.  A
@@ -266,11 +276,12 @@ def refine_amplitudes(t: np.ndarray, x: np.ndarray, extrema: Sequence[tuple[floa
     Returns
     -------
     (amplitudes, relative_std, MapFit) or None
-        The amplitudes, their errors relative to ``amplitude_std`` and their map fit; None off a lattice
-        (``quantum == 0``), below four refitted reversals, or where the model does not fit the data
-        (:data:`MISFIT`, :data:`MAX_SHIFT`): the first estimates stand.
+        The amplitudes, their errors relative to ``amplitude_std`` and their map fit; None for exact data
+        (neither a lattice nor noise), below four refitted reversals, or where the model does not fit the data
+        (:data:`MISFIT` on a lattice, :data:`NOISE_MISFIT` off it, :data:`MAX_SHIFT`): the first estimates
+        stand.
     """
-    if not quantum > 0.0 or not amplitude_std > 0.0:
+    if not (quantum > 0.0 or noise > 0.0) or not amplitude_std > 0.0:
         return None
     times = np.array([e[0] for e in extrema])
     first = np.array([e[1] for e in extrema])
@@ -291,13 +302,14 @@ def _rounds(t, x, times, first, kinds, fit: MapFit, relative_std, setpoint: floa
     end = None if n_fit == times.size else 0.5 * (times[n_fit - 1] + times[n_fit])
     omega, centre = math.pi / float(np.mean(np.diff(times[:n_fit]))), setpoint
     expected = quantum ** 2 / 12.0 + noise ** 2
+    allowed = (MISFIT * quantum) ** 2 if quantum > 0.0 else (NOISE_MISFIT * noise) ** 2
     values, relative = first.copy(), relative_std.copy()
     for _ in range(ROUNDS):
         if not (fit.r > 0.0 and math.isfinite(fit.r) and math.isfinite(fit.c)):
             return None
         joint = fit_extrema(t, x, times[:n_fit], first[:n_fit], kinds[:n_fit], centre=centre, end=end,
                             decay=-math.log(fit.r) * omega / math.pi, offset=fit.c / (1.0 + fit.r), stop=stop)
-        if joint is None or joint.residual_std ** 2 - expected > (MISFIT * quantum) ** 2 or \
+        if joint is None or joint.residual_std ** 2 - expected > allowed or \
                 float(np.max(np.abs(joint.values - first[:n_fit]))) > MAX_SHIFT * quantum + 3.0 * noise:
             return None
         omega, centre = joint.frequency, joint.centre
