@@ -373,3 +373,39 @@ def test_the_stop_is_the_vertex_of_the_approach_and_needs_it_above_the_noise():
     assert refine_stop(t, x + 1e-5 * rng.standard_normal(t.size), band_entry, 0.05, 1e-5, 3e-5) is None
     kinked = np.where(t < 0.2345, x, 0.05 + 3e-6 * (t - 0.2345))  # no rest after it: no parabola, no stop
     assert refine_stop(t, kinked + 1e-8 * rng.standard_normal(t.size), band_entry, 0.05, 1e-8, 3e-5) is None
+
+
+def test_a_reversal_into_a_stick_keeps_its_vertex_among_its_samples():
+    """Recorded from the estimator's ring (a random disk of ``bench estimator`` at sigma 1e-3 rad): the disk
+    sticks at its reversal, so one side of the peak is flat; the parabola through it put the vertex at
+    t = 0.020 s, 0.12 s before the stop, and the reversal then counted as a half-cycle ended before the rest
+    (one amplitude too many: a confident wrong class).  The vertex must lie among the samples near the peak."""
+    from pathlib import Path
+
+    from sdfric_ros.core.extrema import refine_extreme
+    ring = np.loadtxt(Path(__file__).parent / "data" / "stick_reversal.csv", delimiter=",")
+    buffer = [(float(t), float(x), k) for k, (t, x) in enumerate(ring)]
+    h, k = 0.004656825742166977, 138
+    near = [t for t, x, _ in buffer if abs(x - buffer[k][1]) <= h]
+    t_peak, x_peak, _ = refine_extreme(buffer, buffer[k][0], buffer[k][1], k, 1, h, 0.0, 0.2456734755190779)
+    assert min(near) <= t_peak <= max(near), (t_peak, min(near), max(near))
+    assert abs(x_peak - buffer[k][1]) <= h
+
+
+def test_a_long_noisy_standstill_is_a_rest_not_noise_reversals():
+    """A slow disk (half-cycles of 0.165 s) read at 5 kHz with sigma = 1e-4 rad: the standstill the rest must
+    last (two half-cycles, 1650 samples) spans about 7 sigma of noise, more than the hysteresis (8 sigma-hat,
+    ~6.3 sigma); noise was confirmed as reversals, which lengthened the standstill asked for, and 7-8 noise
+    half-cycles were counted in 2 of 10 seeds.  The noise's own range over the window now bounds a rest."""
+    from sdfric_ros.bench.estimator import exact_amplitudes
+    from sdfric_ros.core.parameters import ControlParameters, DiskParameters, InitialState
+    from sdfric_ros.core.simulator import simulate
+    disk = DiskParameters(2.8192e-04, 7.0725e-05, 2.4227e-03, 2.4227e-03)
+    run = simulate(disk, ControlParameters(2.52e-04, 0.1019655), InitialState(-0.65645, 0.0), 4.0)
+    t = np.arange(0.0, 4.0, 2e-4)
+    x, _ = run.dense(t)
+    n_exact = exact_amplitudes(run, -0.65645).size
+    for seed in range(10):
+        e = estimate_envelope(t, x + 1e-4 * np.random.default_rng(seed).standard_normal(t.size))
+        assert len(e.amplitudes) == n_exact and e.t_rest is not None, (seed, len(e.amplitudes), n_exact)
+        assert e.envelope == "convex", (seed, e.envelope)

@@ -217,19 +217,22 @@ def _random_runs(seed: int, n: int, label: str):
 
 def _random_disks_table() -> list[str]:
     """Right / undecided / wrong classes on random disks (cases no table row names), one draw per sensor."""
-    counts = {label: [0, 0, 0] for label, *_ in RANDOM_SENSORS}
+    counts = {label: [0, 0, 0, 0] for label, *_ in RANDOM_SENSORS}  # right, undecided, wrong; n off by > 2
     for rng, _, _, x0, run, t, x in _random_runs(2026, RANDOM_DISKS, "random disks"):
-        truth = fit_map(exact_amplitudes(run, x0))
+        exact = exact_amplitudes(run, x0)
+        truth = fit_map(exact)
         expected = point_class(truth.r, truth.c, truth.first_amplitude)[0]
         for label, sigma, bits, flicker in RANDOM_SENSORS:
             e = estimate_envelope(t, _distort(x, rng, sigma, bits, flicker))
             k = 0 if e.envelope == expected else 1 if e.envelope in ("undecided", "too_few_cycles") else 2
             counts[label][k] += 1
+            counts[label][3] += abs(len(e.amplitudes) - exact.size) > 2
     return ["", f"Random disks ({RANDOM_DISKS} drawn log-uniformly: m 2e-5..3e-4 kg m^2, b 2e-5..1e-3 N m s, "
                 "fC 2e-3..3e-2 N m, kp 0.05..1.5 N m/rad, tau 0.2..5 ms, |x0| 0.1..1 rad; each at rest within 4 s "
                 "after four amplitudes or more), 1 kHz, one draw per sensor; class right / undecided / wrong "
-                "against the class of the exact run's own amplitudes: "
-                + "; ".join(f"{label} {r} / {u} / {w}" for label, (r, u, w) in counts.items()) + "."]
+                "against the class of the exact run's own amplitudes (and how many counted more than two "
+                "half-cycle amplitudes too many or too few): "
+                + "; ".join(f"{label} {r} / {u} / {w} ({n})" for label, (r, u, w, n) in counts.items()) + "."]
 
 
 def _random_rest_line() -> list[str]:

@@ -69,7 +69,7 @@ import numpy as np
 
 from sdfric_ros.core.contracts import Envelope
 from sdfric_ros.core.extrema import (FLOOR, MIN_RELATIVE_ERROR, RestWindow, refine_extreme, refine_stop,
-                                    rest_span, rest_window, starts_in_motion)
+                                    rest_range, rest_span, rest_window, starts_in_motion)
 from sdfric_ros.core.halfcycle_fit import GROWTH_FACTOR, LINEAR_BAND, fit_map, point_class
 from sdfric_ros.core.halfcycles import (EnvelopeEstimate, _amplitudes, _band_entry, _buffer_window, _Extreme,
                                        _from_fit, _holds_run, _measured_about, _off_setpoint, _rest_error, _Run,
@@ -324,7 +324,7 @@ class EnvelopeEstimator:
             del run.extrema[0], run.kinds[0], run.errors[0]
 
     def _check_rest(self, run: _Run, t: float, x: float) -> None:
-        """Sliding window of :func:`rest_span`: spanning less than the hysteresis -> at rest from where it started."""
+        """Sliding window of :func:`rest_span`: spanning less than :func:`rest_range` -> at rest from its start."""
         hi, lo = run.win_max, run.win_min
         while hi and hi[-1][1] <= x:
             hi.pop()
@@ -338,11 +338,13 @@ class EnvelopeEstimator:
             hi.popleft()
         while lo[0][0] < start:
             lo.popleft()
-        if t - run.t0 < span or self._h is None or hi[0][1] - lo[0][1] > self._h:
+        # the noise's range widens an automatic hysteresis off a lattice (an encoder's counts are bounded)
+        noise = None if self.fixed_hysteresis is not None or self.lattice.quantum() > 0.0 else self.noise_std()
+        if t - run.t0 < span or self._h is None or hi[0][1] - lo[0][1] > rest_range(self._h, noise, BUFFER):
             return
         times, window = _buffer_window(self._buffer, start, t, run.first_index)
         value_range = float(window.max() - window.min()) if window.size >= 6 else math.inf  # deques lag a grown span
-        if value_range > self._h:
+        if value_range > rest_range(self._h, noise, window.size):
             return
         quantum = self.lattice.quantum()
         rest = rest_window(times, window, quantum, value_range)
@@ -453,8 +455,7 @@ class EnvelopeEstimator:
                 relative[-1] = run.final_error
         if run.at_rest and spread > 0.0 and amplitude_std > 0.0:
             relative[-1] = math.hypot(relative[-1], spread / amplitude_std)
-        # on a lattice or under noise the reversals are refitted from the run's samples (kept at rest: a long rest
-        # empties the ring)
+        # the reversals are refitted from the run's samples (kept at rest: a long rest empties the ring)
         held = run.samples is not None if run.at_rest else _holds_run(self._buffer, run)
         key = (a.tobytes(), relative.tobytes(), amplitude_std, quantum, sigma, held)
         if self._last_fit is not None and self._last_fit[0] == key:  # the same fit (diagnostics ask often)

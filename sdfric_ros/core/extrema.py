@@ -21,9 +21,9 @@ from sdfric_ros.core.halfcycles import _golden_minimum, _kinked_vertex, _least_s
 __all__ = ["REFINE_WIDTH", "REFINE_FRACTION", "LATTICE_COUNTS", "LATTICE_FRACTION", "MIN_RELATIVE_ERROR",
            "LATTICE_LEVEL_ERROR", "LATTICE_FEW_COUNTS",
            "FLOOR", "START_REACH", "START_SPAN", "START_TOLERANCE", "START_RELATIVE",
-           "START_SCATTER", "REST_HALF_CYCLES", "STOP_FRACTION", "STOP_SIGNAL", "STOP_SCATTER",
+           "START_SCATTER", "REST_HALF_CYCLES", "REST_NOISE_RANGE", "STOP_FRACTION", "STOP_SIGNAL", "STOP_SCATTER",
            "STOP_CANDIDATES", "STOP_SAMPLES", "RestWindow",
-           "refine_extreme", "refine_stop", "starts_in_motion", "rest_span", "rest_window"]
+           "refine_extreme", "refine_stop", "starts_in_motion", "rest_range", "rest_span", "rest_window"]
 
 #: Extrema are refined over the samples where the parabola drops by up to this many hysteresis widths ...
 REFINE_WIDTH = 3.0
@@ -140,7 +140,7 @@ def refine_extreme(buffer: Sequence[Sample], t: float, x: float, index: int, kin
     if stage1 is None:
         return t, x, 1.0
     t_peak, x_peak, curvature, error = stage1
-    if not _plausible_vertex(x_peak, x, h, curvature, ts):
+    if not _plausible_vertex(t_peak, x_peak, x, h, curvature, ts, ts):
         return t, x, 1.0
     fitted = xs
     if width > 0.0:
@@ -154,7 +154,7 @@ def refine_extreme(buffer: Sequence[Sample], t: float, x: float, index: int, kin
             ts2 = np.array([buffer[i][0] for i in range(lo2, hi2 + 1)]) - t
             xs2 = np.array([buffer[i][1] for i in range(lo2, hi2 + 1)])
             second = _kinked_vertex(ts2, xs2, kind, t_peak) if ts2.size >= 6 else _vertex(ts2, xs2, kind)
-            if second is not None and _plausible_vertex(second[1], x, h, curvature, ts2):
+            if second is not None and _plausible_vertex(second[0], second[1], x, h, curvature, ts2, ts):
                 t_peak, x_peak, error, fitted = second[0], second[1], second[-1], xs2
     if quantum > 0.0:  # through few counts the samples' quantization errors are one error, not many
         levels = np.unique(fitted).size
@@ -235,6 +235,13 @@ def starts_in_motion(buffer: Sequence[Sample], start_index: int, h: float, swing
 
 #: A standstill must also outlast this many of the run's recent half-cycles to be a rest (:func:`rest_span`).
 REST_HALF_CYCLES = 2.0
+#: A standstill of n samples may span the hysteresis or this many sigma-hat times sqrt(2 ln n), whichever is
+#: wider: white noise's range over n samples has its 99.9 % quantile near 2.4 sqrt(2 ln n) sigma (n = 50 to
+#: 4096), and sigma-hat runs near 0.85 sigma.  Without it a rest longer than a few hundred samples outgrew the
+#: hysteresis (8 sigma-hat, ~6.5 sigma): noise was confirmed as reversals, which lengthened the standstill
+#: :func:`rest_span` asks for, and the rest was never found.  (3.2, for sigma-hat = 0.75 sigma, widened the
+#: windows of a few tens of samples too, which the hysteresis bounded well: rests up to 7 ms early at A.)
+REST_NOISE_RANGE = 2.8
 
 
 def rest_span(rest_time: float, extrema: Sequence[tuple[float, float]], t: float, t_start: float) -> float:
@@ -271,6 +278,33 @@ def rest_span(rest_time: float, extrema: Sequence[tuple[float, float]], t: float
     half_cycle = max((b - a for a, b in zip(recent, recent[1:])), default=0.0)
     since = t - (recent[-1] if recent else t_start)
     return max(float(rest_time), REST_HALF_CYCLES * half_cycle, 0.5 * since)
+
+
+def rest_range(hysteresis: float, noise: float | None, n: int) -> float:
+    """The widest a standstill of ``n`` samples may span [rad]: the hysteresis, or the range white noise of
+    sigma-hat ``noise`` reaches over ``n`` samples (:data:`REST_NOISE_RANGE`), whichever is wider.
+
+    Parameters
+    ----------
+    hysteresis : float
+        The hysteresis in force [rad].
+    noise : float or None
+        sigma-hat [rad]; None or 0: the hysteresis alone (a given hysteresis, an encoder's lattice).
+    n : int
+        The samples in the standstill's window.
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> [round(rest_range(8e-3, sigma, n), 4) for sigma, n in ((1e-3, 50), (1e-3, 1000), (0.0, 1000))]
+    [0.008, 0.0104, 0.008]
+    """
+    if not noise or n < 2:
+        return hysteresis
+    return max(hysteresis, REST_NOISE_RANGE * noise * math.sqrt(2.0 * math.log(n)))
 
 
 @dataclass(frozen=True)

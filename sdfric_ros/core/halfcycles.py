@@ -250,12 +250,15 @@ def _band_entry(buffer, t: float, first_index: int, centre: float, band: float) 
     return t_rest
 
 
-def _plausible_vertex(x_peak: float, x_sample: float, h: float, curvature: float, ts: np.ndarray) -> bool:
-    """A fitted vertex lies within the noise (``h``) and the sampling miss (half the curvature times the largest
-    sample spacing squared) of the extreme sample; beyond, one side was no parabola (a reversal into a creep
-    and a stick) and the fit extrapolates."""
+def _plausible_vertex(t_peak: float, x_peak: float, x_sample: float, h: float, curvature: float,
+                      ts: np.ndarray, near: np.ndarray) -> bool:
+    """A fitted vertex lies among the times of the samples ``near`` the extreme one (within ``h`` of it) and
+    within the noise (``h``) and the sampling miss (half the curvature times the largest spacing of the fitted
+    samples ``ts`` squared) of its value; beyond, one side was no parabola (a reversal into a creep and a stick:
+    the flat side put a vertex 0.12 s before the stop) and the fit extrapolates."""
     dt = float(np.max(np.diff(ts))) if ts.size > 1 else 0.0
-    return abs(x_peak - x_sample) <= h + 0.5 * abs(curvature) * dt * dt + 1e-12 * max(1.0, abs(x_sample))
+    return bool(near[0] <= t_peak <= near[-1]) and \
+        abs(x_peak - x_sample) <= h + 0.5 * abs(curvature) * dt * dt + 1e-12 * max(1.0, abs(x_sample))
 
 
 def _rest_error(scale: float, quantum: float, n: int, floor: float) -> float:
