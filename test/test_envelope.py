@@ -379,7 +379,8 @@ def test_a_reversal_into_a_stick_keeps_its_vertex_among_its_samples():
     """Recorded from the estimator's ring (a random disk of ``bench estimator`` at sigma 1e-3 rad): the disk
     sticks at its reversal, so one side of the peak is flat; the parabola through it put the vertex at
     t = 0.020 s, 0.12 s before the stop, and the reversal then counted as a half-cycle ended before the rest
-    (one amplitude too many: a confident wrong class).  The vertex must lie among the samples near the peak."""
+    (one amplitude too many; with the rest window widened by the noise's range, a confident wrong class).  The
+    vertex must lie among the samples near the peak."""
     from pathlib import Path
 
     from sdfric_ros.core.extrema import refine_extreme
